@@ -1,0 +1,245 @@
+//! Stage 4, binning: each set-up triangle goes into the bin of every tile it touches, in
+//! submission order.
+//!
+//! The front end runs in parallel over contiguous *chunks* of the input, each with bins of its
+//! own; a tile's work list is its bin in chunk 0, then chunk 1, and so on, which is submission
+//! order without any merge step. Within a chunk, `(tile, triangle)` pairs are collected in
+//! triangle order and then counting-sorted by tile (a stable sort), so every bin is one
+//! contiguous slice. All buffers are kept across frames.
+
+use crate::setup::{TriAttr, TriSetup};
+
+/// The screen's division into square tiles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TileGrid {
+    /// Tile edge in pixels (a multiple of 8).
+    pub tile: u32,
+    /// Tiles per row.
+    pub tiles_x: u32,
+    /// Tile rows.
+    pub tiles_y: u32,
+    /// Target width in pixels.
+    pub width: u32,
+    /// Target height in pixels.
+    pub height: u32,
+}
+
+/// The pixels of one tile that lie on the target.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TileRect {
+    /// Left pixel column.
+    pub x0: i32,
+    /// Top pixel row.
+    pub y0: i32,
+    /// Width in pixels (the tile size, or less at the right border).
+    pub w: i32,
+    /// Height in pixels (the tile size, or less at the bottom border).
+    pub h: i32,
+}
+
+impl TileGrid {
+    /// The grid for a target (sizes already validated).
+    pub fn new(width: u32, height: u32, tile: u32) -> TileGrid {
+        TileGrid {
+            tile,
+            tiles_x: width.div_ceil(tile),
+            tiles_y: height.div_ceil(tile),
+            width,
+            height,
+        }
+    }
+
+    /// Number of tiles.
+    pub fn count(&self) -> usize {
+        (self.tiles_x * self.tiles_y) as usize
+    }
+
+    /// The on-target rectangle of tile `i` (row-major).
+    pub fn rect(&self, i: usize) -> TileRect {
+        let tx = (i as u32 % self.tiles_x) * self.tile;
+        let ty = (i as u32 / self.tiles_x) * self.tile;
+        TileRect {
+            x0: tx as i32,
+            y0: ty as i32,
+            w: self.tile.min(self.width - tx) as i32,
+            h: self.tile.min(self.height - ty) as i32,
+        }
+    }
+}
+
+/// Counters of what the front end did with the input (summed over chunks).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FrontStats {
+    /// Input triangles.
+    pub input: u64,
+    /// Dropped for an out-of-range vertex index.
+    pub invalid: u64,
+    /// Dropped for NaN/Inf coordinates.
+    pub nonfinite: u64,
+    /// Entirely outside one clip plane.
+    pub culled_outside: u64,
+    /// Needed clipping.
+    pub clipped: u64,
+    /// Zero area after snapping.
+    pub degenerate: u64,
+    /// Back faces (with culling on).
+    pub backface: u64,
+    /// No pixel centre inside the bounding box.
+    pub no_samples: u64,
+    /// Set-up triangles produced (clipping may make several of one input).
+    pub setup: u64,
+    /// Bin entries (triangle × tile).
+    pub bin_entries: u64,
+}
+
+impl std::ops::AddAssign for FrontStats {
+    fn add_assign(&mut self, o: FrontStats) {
+        self.input += o.input;
+        self.invalid += o.invalid;
+        self.nonfinite += o.nonfinite;
+        self.culled_outside += o.culled_outside;
+        self.clipped += o.clipped;
+        self.degenerate += o.degenerate;
+        self.backface += o.backface;
+        self.no_samples += o.no_samples;
+        self.setup += o.setup;
+        self.bin_entries += o.bin_entries;
+    }
+}
+
+/// One chunk's set-up triangles and bins.
+#[derive(Default, Debug)]
+pub struct ChunkBins {
+    /// Set-up triangles, rasterizer part.
+    pub tris: Vec<TriSetup>,
+    /// Set-up triangles, attribute part (same index).
+    pub attrs: Vec<TriAttr>,
+    pairs: Vec<(u32, u32)>,
+    start: Vec<u32>,
+    list: Vec<u32>,
+    /// What happened to this chunk's input.
+    pub stats: FrontStats,
+}
+
+impl ChunkBins {
+    /// Empties the chunk, keeping its allocations.
+    pub fn clear(&mut self) {
+        self.tris.clear();
+        self.attrs.clear();
+        self.pairs.clear();
+        self.list.clear();
+        self.start.clear();
+        self.stats = FrontStats::default();
+    }
+
+    /// Adds a set-up triangle to the bins of the tiles it touches.
+    pub fn push(&mut self, t: TriSetup, a: TriAttr, grid: &TileGrid) {
+        let local = self.tris.len() as u32;
+        let ts = grid.tile as i32;
+        let (tx0, ty0) = (t.bbox[0] / ts, t.bbox[1] / ts);
+        let (tx1, ty1) = (t.bbox[2] / ts, t.bbox[3] / ts);
+        let before = self.pairs.len();
+        if tx0 == tx1 && ty0 == ty1 {
+            self.pairs
+                .push(((ty0 * grid.tiles_x as i32 + tx0) as u32, local));
+        } else {
+            for ty in ty0..=ty1 {
+                for tx in tx0..=tx1 {
+                    // Skip tiles of the box that the triangle misses (long thin diagonals).
+                    let x0 = (tx * ts).max(t.bbox[0]);
+                    let y0 = (ty * ts).max(t.bbox[1]);
+                    let x1 = (tx * ts + ts - 1).min(t.bbox[2]);
+                    let y1 = (ty * ts + ts - 1).min(t.bbox[3]);
+                    let misses = (0..3).any(|k| {
+                        let e = t.edge_at(k, x0, y0);
+                        let (a, b) = (t.a[k] as i64, t.b[k] as i64);
+                        e + a.max(0) * ((x1 - x0) as i64) + b.max(0) * ((y1 - y0) as i64) < 0
+                    });
+                    if !misses {
+                        self.pairs
+                            .push(((ty * grid.tiles_x as i32 + tx) as u32, local));
+                    }
+                }
+            }
+        }
+        if self.pairs.len() > before {
+            self.tris.push(t);
+            self.attrs.push(a);
+        }
+    }
+
+    /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).
+    pub fn finish(&mut self, grid: &TileGrid) {
+        let n = grid.count();
+        self.start.clear();
+        self.start.resize(n + 1, 0);
+        for &(tile, _) in &self.pairs {
+            self.start[tile as usize + 1] += 1;
+        }
+        for i in 0..n {
+            self.start[i + 1] += self.start[i];
+        }
+        self.list.clear();
+        self.list.resize(self.pairs.len(), 0);
+        let mut fill: Vec<u32> = self.start[..n].to_vec();
+        for &(tile, tri) in &self.pairs {
+            let f = &mut fill[tile as usize];
+            self.list[*f as usize] = tri;
+            *f += 1;
+        }
+        self.stats.bin_entries = self.pairs.len() as u64;
+        self.stats.setup = self.tris.len() as u64;
+    }
+
+    /// The chunk-local triangle indices binned to tile `tile`, in submission order.
+    #[inline]
+    pub fn bin(&self, tile: usize) -> &[u32] {
+        match (self.start.get(tile), self.start.get(tile + 1)) {
+            (Some(&a), Some(&b)) => &self.list[a as usize..b as usize],
+            _ => &[],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::{setup_triangle, SetupVertex};
+    use crate::vertex::{ScreenVertex, Viewport};
+
+    fn px_tri(vp: &Viewport, p: [(f32, f32); 3]) -> TriSetup {
+        let v = [0, 1, 2].map(|i| {
+            SetupVertex::original(
+                ScreenVertex {
+                    x: ((p[i].0 - vp.cx as f32) * 256.0) as i32,
+                    y: ((p[i].1 - vp.cy as f32) * 256.0) as i32,
+                    z: 0.5,
+                    inv_w: 1.0,
+                },
+                i,
+            )
+        });
+        setup_triangle(v, vp, false, 0, 0).unwrap().0
+    }
+
+    #[test]
+    fn bins_keep_submission_order_and_skip_missed_tiles() {
+        let vp = Viewport::new(64, 64);
+        let grid = TileGrid::new(64, 64, 16);
+        let mut c = ChunkBins::default();
+        // A thin diagonal sliver from the top-left to the bottom-right corner.
+        let diag = px_tri(&vp, [(0.0, 0.0), (64.0, 63.0), (63.0, 64.0)]);
+        let small = px_tri(&vp, [(1.0, 1.0), (5.0, 1.0), (1.0, 5.0)]);
+        c.push(small, TriAttr::default(), &grid);
+        c.push(diag, TriAttr::default(), &grid);
+        c.push(small, TriAttr::default(), &grid);
+        c.finish(&grid);
+        assert_eq!(c.bin(0), &[0, 1, 2]);
+        // The diagonal touches the 4 diagonal tiles and their neighbours at most, never the
+        // far corners.
+        assert_eq!(c.bin(3), &[] as &[u32]);
+        assert_eq!(c.bin(12), &[] as &[u32]);
+        assert_eq!(c.bin(15), &[1]);
+        assert_eq!(c.bin(5), &[1]);
+    }
+}

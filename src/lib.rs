@@ -1,0 +1,74 @@
+//! # tegula — a tile-based binning software rasterizer
+//!
+//! tegula renders triangle meshes on the CPU: vertices are transformed in parallel batches,
+//! clipped in homogeneous space, snapped to fixed point and binned to screen tiles; rayon
+//! workers then each own whole tiles, rasterize them with SIMD edge functions into a tile-local
+//! depth and visibility buffer, fill an on-tile g-buffer with only the channels the scene needs,
+//! shade it (deferred, with per-tile light culling) and resolve it into the caller's framebuffer.
+//!
+//! ```
+//! use tegula::{Camera, Framebuffer, Renderer, RenderOptions, Scene};
+//! use tegula::glam::Vec3;
+//!
+//! // One triangle facing the camera.
+//! let scene = Scene::from_triangles(
+//!     vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+//!     vec![[0, 1, 2]],
+//! )?;
+//! let camera = Camera::frame(&scene.bounds.unwrap(), None, None)?;
+//! let mut fb = Framebuffer::new(64, 48, true)?;
+//! let mut renderer = Renderer::new(RenderOptions::default())?;
+//! renderer.render(&scene, &camera, &mut fb)?;
+//!
+//! // The centre is covered and lit as SCENE_SPEC.md says: 0.8 * (0.15 + 0.85 * N·L).
+//! let n_dot_l = Vec3::new(0.4, 1.0, 0.6).normalize().z;
+//! let want = (255.0 * 0.8 * (0.15 + 0.85 * n_dot_l)).round() as u8;
+//! assert_eq!(fb.pixel(32, 24), [want, want, want, 255]);
+//! // A corner is background, at the far plane.
+//! assert_eq!(fb.pixel(0, 0), [0, 0, 0, 255]);
+//! assert_eq!(fb.depth.as_ref().unwrap()[0], 1.0);
+//! # Ok::<(), tegula::Error>(())
+//! ```
+//!
+//! ## Conventions
+//! * World and view space are right-handed, y up; projection is OpenGL's (`perspective_rh_gl`,
+//!   clip z in `[-w, w]`), window depth is `z_ndc / 2 + 1/2`, cleared to 1, test `LESS`.
+//! * Window space has y **down**: row 0 of every buffer is the top of the image. Pixel centres
+//!   sit at `+0.5`.
+//! * Vertices snap to 8 sub-pixel bits; coverage follows the top-left rule (see [`setup`]).
+//! * Geometry is clipped against the near and far planes, and against a guard band of ±8192
+//!   pixels around the target's centre in x and y (see [`limits`] and [`clip`]).
+//! * NaN/Inf vertices, out-of-range indices and zero-area triangles are dropped, never drawn and
+//!   never a panic; they are counted in [`FrameStats`].
+//!
+//! ## Stages (one module each, in pipeline order)
+//! [`scene`] / [`obj`] (input) → [`camera`] → [`vertex`] → [`clip`] → [`setup`] → [`binning`]
+//! → [`raster`] → [`gbuffer`] → [`shade`] → [`target`] (resolve); [`pipeline`] runs them.
+
+#![warn(missing_docs)]
+
+pub mod binning;
+pub mod camera;
+pub mod clip;
+pub mod demo;
+pub mod error;
+pub mod gbuffer;
+pub mod limits;
+pub mod obj;
+pub mod pipeline;
+pub mod raster;
+pub mod scene;
+pub mod setup;
+pub mod shade;
+pub mod target;
+pub mod texture;
+pub mod vertex;
+
+pub use camera::Camera;
+pub use error::{Error, Result};
+pub use glam;
+pub use obj::{load_obj, LoadOptions, Loaded};
+pub use pipeline::{FrameStats, RenderOptions, Renderer};
+pub use scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
+pub use target::{Framebuffer, Target};
+pub use texture::Encoding;

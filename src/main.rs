@@ -1,0 +1,266 @@
+//! The `tegula` command line: `render` a model (or the built-in demo) to a PNG, `bench` the
+//! peer scene of `SCENE_SPEC.md`.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+use tegula::glam::Vec3;
+use tegula::{Camera, Encoding, Framebuffer, LoadOptions, RenderOptions, Renderer};
+
+#[derive(Parser)]
+#[command(
+    name = "tegula",
+    version,
+    about = "A tile-based binning software rasterizer"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Render an OBJ model (with its MTL materials), or the built-in demo scene, to a PNG.
+    Render(RenderArgs),
+    /// Render the SCENE_SPEC.md peer benchmark scene repeatedly and time it.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct Common {
+    /// Image width in pixels.
+    #[arg(long, short = 'W', default_value_t = 1920)]
+    width: u32,
+    /// Image height in pixels.
+    #[arg(long, short = 'H', default_value_t = 1080)]
+    height: u32,
+    /// Eye position x,y,z (default: auto-framed).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    eye: Option<Vec3>,
+    /// Target point x,y,z (default: the scene's centre).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    target: Option<Vec3>,
+    /// Worker threads (0 = one per CPU).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Tile edge in pixels (multiple of 8, 8..=128).
+    #[arg(long, default_value_t = tegula::limits::DEFAULT_TILE_SIZE)]
+    tile: u32,
+    /// Drop back faces (clockwise on screen).
+    #[arg(long)]
+    cull_back_faces: bool,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// OBJ file; without it the built-in demo scene is rendered.
+    model: Option<PathBuf>,
+    /// Output PNG.
+    #[arg(short, long, default_value = "out.png")]
+    output: PathBuf,
+    /// Also write window depth as raw little-endian f32 to this file.
+    #[arg(long)]
+    depth_out: Option<PathBuf>,
+    /// Vertical field of view in degrees.
+    #[arg(long)]
+    fov: Option<f32>,
+    /// Write linear colour instead of sRGB.
+    #[arg(long)]
+    linear: bool,
+    /// Ignore the model's materials (gray albedo 0.8, as SCENE_SPEC.md).
+    #[arg(long)]
+    no_materials: bool,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// OBJ file.
+    model: PathBuf,
+    /// Timed frames.
+    #[arg(long, default_value_t = 30)]
+    frames: usize,
+    /// Untimed warm-up frames.
+    #[arg(long, default_value_t = 3)]
+    warmup: usize,
+    /// Write PREFIX.png and PREFIX.depth.f32 of the last frame.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let v: Vec<f32> = s
+        .split([',', ' '])
+        .filter(|t| !t.is_empty())
+        .map(|t| t.parse::<f32>().map_err(|e| format!("`{t}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
+        _ => Err(format!("expected three finite numbers x,y,z, got `{s}`")),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Render(a) => render(a),
+        Cmd::Bench(a) => bench(a),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("tegula: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn options(c: &Common, encoding: Encoding) -> RenderOptions {
+    RenderOptions {
+        threads: c.threads,
+        tile_size: c.tile,
+        cull_back_faces: c.cull_back_faces,
+        encoding,
+        ..RenderOptions::default()
+    }
+}
+
+fn load(path: &PathBuf, opts: &LoadOptions) -> tegula::Result<tegula::Scene> {
+    let loaded = tegula::load_obj(path, opts)?;
+    for w in &loaded.warnings {
+        eprintln!("tegula: warning: {w}");
+    }
+    Ok(loaded.scene)
+}
+
+fn framed(scene: &tegula::Scene, c: &Common) -> tegula::Result<Camera> {
+    let bounds = scene.bounds.ok_or_else(|| {
+        tegula::Error::InvalidParameter("the scene has no finite vertex to frame".into())
+    })?;
+    Camera::frame(&bounds, c.eye, c.target)
+}
+
+fn render(a: RenderArgs) -> tegula::Result<()> {
+    tegula::target::validate_size(a.common.width, a.common.height)?;
+    let (scene, mut camera) = match &a.model {
+        None => {
+            let (s, mut cam) = tegula::demo::demo_scene();
+            if let Some(e) = a.common.eye {
+                cam.eye = e;
+            }
+            if let Some(t) = a.common.target {
+                cam.target = t;
+            }
+            (s, cam)
+        }
+        Some(p) => {
+            let opts = LoadOptions {
+                materials: !a.no_materials,
+            };
+            let s = load(p, &opts)?;
+            let cam = framed(&s, &a.common)?;
+            (s, cam)
+        }
+    };
+    if let Some(f) = a.fov {
+        camera.fov_y_deg = f;
+    }
+    let enc = if a.linear {
+        Encoding::Linear
+    } else {
+        Encoding::Srgb
+    };
+    let mut r = Renderer::new(options(&a.common, enc))?;
+    let mut fb = Framebuffer::new(a.common.width, a.common.height, a.depth_out.is_some())?;
+    let t = Instant::now();
+    let stats = r.render(&scene, &camera, &mut fb)?;
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    fb.save_png(&a.output)?;
+    if let Some(d) = &a.depth_out {
+        fb.save_depth(d)?;
+    }
+    eprintln!(
+        "tegula: {} triangles ({} drawn after clipping/culling), {}x{} in {ms:.1} ms on {} threads -> {}",
+        scene.triangle_count(),
+        stats.front.setup,
+        fb.width,
+        fb.height,
+        r.threads(),
+        a.output.display()
+    );
+    Ok(())
+}
+
+fn bench(a: BenchArgs) -> tegula::Result<()> {
+    tegula::target::validate_size(a.common.width, a.common.height)?;
+    if a.frames == 0 {
+        return Err(tegula::Error::InvalidParameter(
+            "--frames must be at least 1".into(),
+        ));
+    }
+    let scene = load(&a.model, &LoadOptions::scene_spec())?;
+    let camera = framed(&scene, &a.common)?;
+    let mut r = Renderer::new(options(&a.common, Encoding::Linear))?;
+    let mut fb = Framebuffer::new(a.common.width, a.common.height, true)?;
+    for _ in 0..a.warmup {
+        r.render(&scene, &camera, &mut fb)?;
+    }
+    let mut times = Vec::with_capacity(a.frames);
+    let mut stats = Vec::with_capacity(a.frames);
+    for _ in 0..a.frames {
+        let t = Instant::now();
+        let s = r.render(&scene, &camera, &mut fb)?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        stats.push(s);
+    }
+    if let Some(p) = &a.out {
+        let mut png = p.clone().into_os_string();
+        png.push(".png");
+        let mut depth = p.clone().into_os_string();
+        depth.push(".depth.f32");
+        fb.save_png(PathBuf::from(png))?;
+        fb.save_depth(PathBuf::from(depth))?;
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    };
+    let min = times.iter().cloned().fold(f64::INFINITY, f64::min);
+    let med = median(times.clone());
+    let stage = |f: &dyn Fn(&tegula::FrameStats) -> std::time::Duration| {
+        median(stats.iter().map(|s| f(s).as_secs_f64() * 1e3).collect())
+    };
+    let tris = scene.triangle_count();
+    eprintln!(
+        "tegula {}: {tris} tris {}x{} threads={} tile={} frames={} median={med:.3} ms min={min:.3} ms",
+        a.model.display(),
+        fb.width,
+        fb.height,
+        r.threads(),
+        a.common.tile,
+        a.frames
+    );
+    println!(
+        "{{\"renderer\":\"tegula\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4}}}",
+        fb.width,
+        fb.height,
+        a.frames,
+        tris as f64 / med / 1e3,
+        r.threads(),
+        a.common.tile,
+        stage(&|s| s.vertex_time),
+        stage(&|s| s.front_time),
+        stage(&|s| s.light_time),
+        stage(&|s| s.tile_time),
+    );
+    Ok(())
+}

@@ -1,0 +1,472 @@
+//! The renderer: runs the stages in order over a frame and owns every buffer they reuse.
+//!
+//! ```text
+//! Scene ──vertex──▶ Vertices ──clip+setup (per chunk, parallel)──▶ ChunkBins
+//!       ──per tile (parallel): raster ▶ TileRaster ▶ gbuffer ▶ GBuffer ▶ shade ▶ colour ▶ resolve──▶ Target
+//! ```
+//!
+//! Output never depends on the thread count or the tile size: every per-pixel value is a function
+//! of the pixel's position and the triangles binned to it, visited in submission order.
+
+use crate::binning::{ChunkBins, FrontStats, TileGrid};
+use crate::camera::Camera;
+use crate::clip::{clip_triangle, Polygon};
+use crate::error::{invalid, Error, Result};
+use crate::gbuffer::{GBuffer, GBufferLayout};
+use crate::limits::{self, CHUNK_LOCAL_BITS};
+use crate::raster::{AlphaTest, TileRaster};
+use crate::scene::Scene;
+use crate::setup::{setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST};
+use crate::shade::{shade_tile, FrameLights, ShadeParams};
+use crate::target::{split_target, Framebuffer, Target, TileTarget};
+use crate::texture::{sample_bilinear, Encoding};
+use crate::vertex::{transform, Vertices, Viewport, OUT_NONFINITE};
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
+
+/// How to render.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Worker threads; 0 = one per CPU.
+    pub threads: usize,
+    /// Tile edge in pixels: a multiple of 8 in 8..=128.
+    pub tile_size: u32,
+    /// Drop triangles that are clockwise on screen (off by default).
+    pub cull_back_faces: bool,
+    /// How shaded colour becomes bytes.
+    pub encoding: Encoding,
+    /// Colour of pixels no triangle covers.
+    pub background: [u8; 4],
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            threads: 0,
+            tile_size: limits::DEFAULT_TILE_SIZE,
+            cull_back_faces: false,
+            encoding: Encoding::Linear,
+            background: [0, 0, 0, 255],
+        }
+    }
+}
+
+impl RenderOptions {
+    /// Checks every field against its documented range.
+    pub fn validate(&self) -> Result<()> {
+        let t = self.tile_size;
+        if !(limits::MIN_TILE_SIZE..=limits::MAX_TILE_SIZE).contains(&t) || t % 8 != 0 {
+            return Err(invalid!(
+                "tile size {t} is not supported: use a multiple of 8 from {} to {}",
+                limits::MIN_TILE_SIZE,
+                limits::MAX_TILE_SIZE
+            ));
+        }
+        if self.threads > 1024 {
+            return Err(invalid!(
+                "{} threads is absurd (at most 1024)",
+                self.threads
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What one frame did, for benchmarks and diagnostics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameStats {
+    /// Front-end counters (culling, clipping, bin entries).
+    pub front: FrontStats,
+    /// Tiles in the grid.
+    pub tiles: usize,
+    /// G-buffer bytes per pixel of this frame's layout.
+    pub gbuffer_bytes_per_pixel: usize,
+    /// Point lights binned to tiles, summed over tiles.
+    pub light_tile_pairs: u64,
+    /// Time of the vertex phase.
+    pub vertex_time: Duration,
+    /// Time of clipping, set-up and binning.
+    pub front_time: Duration,
+    /// Time of light binning.
+    pub light_time: Duration,
+    /// Time of the tile phase (raster, g-buffer, shading, resolve).
+    pub tile_time: Duration,
+}
+
+/// Renders scenes; keeps its thread pool and buffers across frames.
+pub struct Renderer {
+    opts: RenderOptions,
+    pool: rayon::ThreadPool,
+    verts: Vertices,
+    chunks: Vec<ChunkBins>,
+    lights: FrameLights,
+}
+
+impl std::fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Renderer")
+            .field("opts", &self.opts)
+            .field("threads", &self.pool.current_num_threads())
+            .finish()
+    }
+}
+
+/// Per-worker scratch of the tile phase.
+struct TileWorker {
+    raster: TileRaster,
+    gbuf: GBuffer,
+    color: Vec<[u8; 4]>,
+    active: Vec<u32>,
+}
+
+impl TileWorker {
+    fn new(size: usize) -> TileWorker {
+        TileWorker {
+            raster: TileRaster::new(size),
+            gbuf: GBuffer::new(size),
+            color: vec![[0; 4]; size * size],
+            active: Vec::new(),
+        }
+    }
+}
+
+/// Alpha test against the materials' `map_d` cut-outs.
+struct SceneAlpha<'a> {
+    chunks: &'a [ChunkBins],
+    scene: &'a Scene,
+}
+
+impl AlphaTest for SceneAlpha<'_> {
+    fn keep(&self, id: u32, px: i32, py: i32) -> bool {
+        let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
+        let attr = &self.chunks[(id >> CHUNK_LOCAL_BITS) as usize].attrs[local as usize];
+        let src = attr.src as usize;
+        let m = &self.scene.materials[self.scene.material_of(src) as usize];
+        let (Some(t), Some(tc)) = (m.alpha_map, self.scene.texcoords.as_ref()) else {
+            return true;
+        };
+        let (b, _) = attr.weights(px, py);
+        let [i0, i1, i2] = self.scene.triangles[src].map(|v| v as usize);
+        let uv = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
+        sample_bilinear(&self.scene.textures[t as usize], uv).w >= 0.5
+    }
+}
+
+impl Renderer {
+    /// A renderer with its own thread pool.
+    pub fn new(opts: RenderOptions) -> Result<Renderer> {
+        opts.validate()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads)
+            .thread_name(|i| format!("tegula-{i}"))
+            .build()
+            .map_err(|e| Error::Internal(format!("thread pool: {e}")))?;
+        Ok(Renderer {
+            opts,
+            pool,
+            verts: Vertices::default(),
+            chunks: Vec::new(),
+            lights: FrameLights::default(),
+        })
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &RenderOptions {
+        &self.opts
+    }
+
+    /// Worker threads in the pool.
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    /// Renders into an owned framebuffer.
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        camera: &Camera,
+        fb: &mut Framebuffer,
+    ) -> Result<FrameStats> {
+        self.render_into(scene, camera, fb.target())
+    }
+
+    /// Renders into caller-owned buffers.
+    pub fn render_into(
+        &mut self,
+        scene: &Scene,
+        camera: &Camera,
+        mut target: Target<'_>,
+    ) -> Result<FrameStats> {
+        crate::target::validate_size(target.width, target.height)?;
+        camera.validate()?;
+        validate_cheap(scene)?;
+        let (w, h) = (target.width, target.height);
+        let vp = Viewport::new(w, h);
+        let grid = TileGrid::new(w, h, self.opts.tile_size);
+        let aspect = w as f32 / h as f32;
+        let m = camera.eye_relative_clip(aspect);
+        let layout = GBufferLayout::for_scene(scene);
+        let mut stats = FrameStats {
+            tiles: grid.count(),
+            gbuffer_bytes_per_pixel: layout.bytes_per_pixel(),
+            ..FrameStats::default()
+        };
+        let opts = self.opts.clone();
+        let (verts, chunks, lights) = (&mut self.verts, &mut self.chunks, &mut self.lights);
+        self.pool.install(|| {
+            let t0 = Instant::now();
+            transform(&scene.positions, camera.eye, &m, &vp, verts);
+            let t1 = Instant::now();
+            stats.vertex_time = t1 - t0;
+
+            // Front end: contiguous chunks of the input, in parallel.
+            let n = scene.triangles.len();
+            let threads = rayon::current_num_threads().max(1);
+            let target_chunks = (4 * threads).min(limits::MAX_CHUNKS);
+            let chunk_size = n.div_ceil(target_chunks).clamp(4096, limits::MAX_CHUNK_INPUT);
+            let n_chunks = n.div_ceil(chunk_size).max(1);
+            if chunks.len() < n_chunks {
+                chunks.resize_with(n_chunks, ChunkBins::default);
+            }
+            let mat_flags: Vec<u32> = scene
+                .materials
+                .iter()
+                .map(|m| {
+                    if m.alpha_map.is_some() && scene.texcoords.is_some() {
+                        FLAG_ALPHA_TEST
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let verts_ref = &*verts;
+            chunks[..n_chunks]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(ci, chunk)| {
+                    let lo = (ci * chunk_size).min(n);
+                    let hi = ((ci + 1) * chunk_size).min(n);
+                    front_end(
+                        chunk,
+                        scene,
+                        lo..hi,
+                        verts_ref,
+                        &vp,
+                        &grid,
+                        opts.cull_back_faces,
+                        &mat_flags,
+                    );
+                });
+            let t2 = Instant::now();
+            stats.front_time = t2 - t1;
+            for c in &chunks[..n_chunks] {
+                stats.front += c.stats;
+            }
+
+            lights.prepare(scene, camera, &grid);
+            stats.light_tile_pairs = (0..grid.count()).map(|t| lights.binned(t) as u64).sum();
+            let t3 = Instant::now();
+            stats.light_time = t3 - t2;
+
+            let chunks_ref = &chunks[..n_chunks];
+            let lights_ref = &*lights;
+            let alpha = SceneAlpha {
+                chunks: chunks_ref,
+                scene,
+            };
+            let params = ShadeParams {
+                scene,
+                encoding: opts.encoding,
+                background: opts.background,
+            };
+            let tiles = split_target(&mut target, &grid);
+            let size = grid.tile as usize;
+            tiles.into_par_iter().for_each_init(
+                || TileWorker::new(size),
+                |wk, tt| {
+                    run_tile(
+                        wk, tt, &grid, chunks_ref, scene, layout, &alpha, &params, lights_ref,
+                    )
+                },
+            );
+            stats.tile_time = t3.elapsed();
+        });
+        Ok(stats)
+    }
+}
+
+/// O(1)-per-array checks every frame; per-index checks happen in the front end, where a bad
+/// triangle is dropped rather than failing the frame.
+fn validate_cheap(scene: &Scene) -> Result<()> {
+    let nv = scene.positions.len();
+    if scene.triangles.len() > limits::MAX_TRIANGLES {
+        return Err(Error::Capacity(format!(
+            "{} triangles exceed {}",
+            scene.triangles.len(),
+            limits::MAX_TRIANGLES
+        )));
+    }
+    match &scene.normals {
+        crate::scene::Normals::PerVertex(n) if n.len() != nv => {
+            return Err(invalid!("{} normals for {nv} vertices", n.len()))
+        }
+        crate::scene::Normals::PerTriangle(n) if n.len() != scene.triangles.len() => {
+            return Err(invalid!(
+                "{} face normals for {} triangles",
+                n.len(),
+                scene.triangles.len()
+            ))
+        }
+        _ => {}
+    }
+    if scene.texcoords.as_ref().is_some_and(|t| t.len() != nv) {
+        return Err(invalid!(
+            "texture coordinates do not match the {nv} vertices"
+        ));
+    }
+    if scene.materials.is_empty() || scene.materials.len() > u16::MAX as usize + 1 {
+        return Err(invalid!(
+            "{} materials (1 to 65536 supported)",
+            scene.materials.len()
+        ));
+    }
+    if !scene.triangle_materials.is_empty()
+        && scene.triangle_materials.len() != scene.triangles.len()
+    {
+        return Err(invalid!("material ids do not match the triangles"));
+    }
+    if scene
+        .triangle_materials
+        .iter()
+        .any(|&m| m as usize >= scene.materials.len())
+    {
+        return Err(invalid!("a triangle's material id is out of range"));
+    }
+    for m in &scene.materials {
+        for t in [m.diffuse_map, m.alpha_map].into_iter().flatten() {
+            if t as usize >= scene.textures.len() {
+                return Err(invalid!("material {} uses missing texture {t}", m.name));
+            }
+        }
+    }
+    if scene.lights.points.len() > limits::MAX_POINT_LIGHTS {
+        return Err(Error::Capacity(format!(
+            "{} point lights",
+            scene.lights.points.len()
+        )));
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn front_end(
+    chunk: &mut ChunkBins,
+    scene: &Scene,
+    range: std::ops::Range<usize>,
+    v: &Vertices,
+    vp: &Viewport,
+    grid: &TileGrid,
+    cull_back: bool,
+    mat_flags: &[u32],
+) {
+    chunk.clear();
+    let nv = v.screen.len();
+    let mut poly = Polygon::default();
+    let mut st = FrontStats::default();
+    for src in range {
+        st.input += 1;
+        let t = scene.triangles[src];
+        if t.iter().any(|&i| i as usize >= nv) {
+            st.invalid += 1;
+            continue;
+        }
+        let [i0, i1, i2] = t.map(|i| i as usize);
+        let (o0, o1, o2) = (v.outcode[i0], v.outcode[i1], v.outcode[i2]);
+        if (o0 | o1 | o2) & OUT_NONFINITE != 0 {
+            st.nonfinite += 1;
+            continue;
+        }
+        if o0 & o1 & o2 != 0 {
+            st.culled_outside += 1;
+            continue;
+        }
+        let flags = mat_flags[scene.material_of(src) as usize];
+        let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| {
+            match setup_triangle(sv, vp, cull_back, src as u32, flags) {
+                Ok((ts, ta)) => chunk.push(ts, ta, grid),
+                Err(Rejected::Degenerate) => st.degenerate += 1,
+                Err(Rejected::BackFace) => st.backface += 1,
+                Err(Rejected::NoSamples) => st.no_samples += 1,
+                Err(Rejected::NonFinite) => st.nonfinite += 1,
+            }
+        };
+        if o0 | o1 | o2 == 0 {
+            let sv = [
+                SetupVertex::original(v.screen[i0], 0),
+                SetupVertex::original(v.screen[i1], 1),
+                SetupVertex::original(v.screen[i2], 2),
+            ];
+            emit(sv, &mut st, chunk);
+        } else {
+            st.clipped += 1;
+            if clip_triangle([v.clip[i0], v.clip[i1], v.clip[i2]], vp, &mut poly) {
+                for fan in poly.fan() {
+                    let sv = fan.map(|c| SetupVertex::clipped(&c, vp));
+                    emit(sv, &mut st, chunk);
+                }
+            }
+        }
+    }
+    chunk.finish(grid);
+    let (setup, bins) = (chunk.stats.setup, chunk.stats.bin_entries);
+    chunk.stats = st;
+    chunk.stats.setup = setup;
+    chunk.stats.bin_entries = bins;
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_tile(
+    wk: &mut TileWorker,
+    mut tt: TileTarget<'_>,
+    grid: &TileGrid,
+    chunks: &[ChunkBins],
+    scene: &Scene,
+    layout: GBufferLayout,
+    alpha: &SceneAlpha<'_>,
+    params: &ShadeParams<'_>,
+    lights: &FrameLights,
+) {
+    let tile = tt.index;
+    let rect = grid.rect(tile);
+    wk.raster.clear();
+    for (ci, chunk) in chunks.iter().enumerate() {
+        let base = (ci as u32) << CHUNK_LOCAL_BITS;
+        for &l in chunk.bin(tile) {
+            wk.raster
+                .draw(&rect, &chunk.tris[l as usize], base | l, alpha);
+        }
+    }
+    wk.gbuf.fill(layout, &rect, &wk.raster, chunks, scene);
+    let size = grid.tile as usize;
+    shade_tile(
+        params,
+        lights,
+        tile,
+        &rect,
+        &wk.raster,
+        &wk.gbuf,
+        size,
+        &mut wk.active,
+        &mut wk.color,
+    );
+    for (y, row) in tt.color.iter_mut().enumerate() {
+        row.copy_from_slice(&wk.color[y * size..y * size + row.len()]);
+    }
+    if let Some(depth) = tt.depth.as_mut() {
+        for (y, row) in depth.iter_mut().enumerate() {
+            for (x, d) in row.iter_mut().enumerate() {
+                *d = wk.raster.depth_at(x, y);
+            }
+        }
+    }
+}

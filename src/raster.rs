@@ -1,0 +1,275 @@
+//! Stage 5, rasterization: one tile's bins into its tile-local depth and visibility buffers.
+//!
+//! A tile worker owns its buffers, so the depth test needs no atomics and no locks. Per
+//! triangle the tile walks 8×8 blocks of its bounding box: a block whose corners put it outside
+//! an edge is skipped, a block inside all three edges needs no edge test, and the others test
+//! 8 pixels at a time with `wide`'s 8-lane integers. The visibility buffer keeps the id of the
+//! nearest triangle per pixel; its attributes are interpolated once, afterwards, for the
+//! winner only (see `gbuffer.rs`).
+//!
+//! Overflow bound: per tile, an edge that is neither trivially inside nor outside of the
+//! triangle's box within the tile has `|value| <= (|a| + |b|) · span`, with `|a|, |b| < 2^22`
+//! (guard band, `limits.rs`) and `span <= 128 + 2·7` (tile plus block overhang), so every
+//! 32-bit edge value stays below `2^31`.
+
+use crate::binning::TileRect;
+use crate::setup::{TriSetup, FLAG_ALPHA_TEST};
+use wide::{f32x8, i32x8, CmpGt, CmpLt};
+
+/// Lanes per SIMD step (pixels of one row of a block).
+pub const LANES: usize = 8;
+/// Visibility id of a pixel no triangle covers.
+pub const NO_TRIANGLE: u32 = u32::MAX;
+
+const LANE_I: i32x8 = i32x8::new([0, 1, 2, 3, 4, 5, 6, 7]);
+
+/// A tile's depth and visibility buffers, `size × size`, row-major, 8 pixels per SIMD group.
+#[derive(Clone, Debug)]
+pub struct TileRaster {
+    size: usize,
+    /// Window depth per pixel (1.0 where nothing was drawn).
+    pub depth: Vec<f32x8>,
+    /// Visibility id per pixel ([`NO_TRIANGLE`] where nothing was drawn), as i32 bit patterns.
+    pub vis: Vec<i32x8>,
+}
+
+/// Decides per pixel whether an alpha-tested triangle keeps a fragment.
+pub trait AlphaTest {
+    /// True if the fragment of the triangle with visibility id `id` at `(px, py)` survives.
+    fn keep(&self, id: u32, px: i32, py: i32) -> bool;
+}
+
+/// For scenes without alpha-tested materials.
+pub struct NoAlphaTest;
+
+impl AlphaTest for NoAlphaTest {
+    fn keep(&self, _: u32, _: i32, _: i32) -> bool {
+        true
+    }
+}
+
+impl TileRaster {
+    /// Buffers for tiles of `size` pixels (a multiple of 8).
+    pub fn new(size: usize) -> TileRaster {
+        let groups = size * size / LANES;
+        TileRaster {
+            size,
+            depth: vec![f32x8::splat(1.0); groups],
+            vis: vec![i32x8::splat(NO_TRIANGLE as i32); groups],
+        }
+    }
+
+    /// Tile edge in pixels.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// Resets depth to the far plane and visibility to "none".
+    pub fn clear(&mut self) {
+        self.depth.fill(f32x8::splat(1.0));
+        self.vis.fill(i32x8::splat(NO_TRIANGLE as i32));
+    }
+
+    /// Depth of tile-local pixel `(x, y)`.
+    #[inline]
+    pub fn depth_at(&self, x: usize, y: usize) -> f32 {
+        self.depth[(y * self.size + x) / LANES].as_array_ref()[x % LANES]
+    }
+
+    /// Visibility id of tile-local pixel `(x, y)`.
+    #[inline]
+    pub fn vis_at(&self, x: usize, y: usize) -> u32 {
+        self.vis[(y * self.size + x) / LANES].as_array_ref()[x % LANES] as u32
+    }
+
+    /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
+    pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
+        let bx0 = t.bbox[0].max(r.x0);
+        let by0 = t.bbox[1].max(r.y0);
+        let bx1 = t.bbox[2].min(r.x0 + r.w - 1);
+        let by1 = t.bbox[3].min(r.y0 + r.h - 1);
+        if bx0 > bx1 || by0 > by1 {
+            return;
+        }
+        // Edges relative to (bx0, by0); trivially accepted edges become "always 0".
+        let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
+        let mut q = [0i32; 3];
+        let mut a = [0i32; 3];
+        let mut b = [0i32; 3];
+        for k in 0..3 {
+            let e = t.edge_at(k, bx0, by0);
+            let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
+            if e + ak.max(0) * w + bk.max(0) * h < 0 {
+                return;
+            }
+            if e + ak.min(0) * w + bk.min(0) * h < 0 {
+                q[k] = e as i32;
+                a[k] = t.a[k];
+                b[k] = t.b[k];
+            }
+        }
+        let lane_a = [0, 1, 2].map(|k| LANE_I * i32x8::splat(a[k]));
+        let alpha_tested = t.flags & FLAG_ALPHA_TEST != 0;
+        let groups_per_row = self.size / LANES;
+        // 8×8 blocks in tile-local coordinates, aligned to the tile.
+        let lx0 = (bx0 - r.x0) & !7;
+        let ly0 = (by0 - r.y0) & !7;
+        let (lx1, ly1) = (bx1 - r.x0, by1 - r.y0);
+        let id_v = i32x8::splat(id as i32);
+        let zmin = f32x8::splat(t.zmin);
+        let zmax = f32x8::splat(t.zmax);
+        let zc = f32x8::splat(t.z.c);
+        let zdx = f32x8::splat(t.z.dx);
+        let mut by = ly0;
+        while by <= ly1 {
+            let j0 = r.y0 + by - by0;
+            let row0 = by.max(by0 - r.y0);
+            let row1 = (by + 7).min(ly1);
+            let mut bx = lx0;
+            while bx <= lx1 {
+                let i0 = r.x0 + bx - bx0;
+                // Block classification from its corners.
+                let mut full = true;
+                let mut out = false;
+                let mut e_blk = [0i32; 3];
+                for k in 0..3 {
+                    let e = q[k] + a[k] * i0 + b[k] * j0;
+                    let lo = e + a[k].min(0) * 7 + b[k].min(0) * 7;
+                    let hi = e + a[k].max(0) * 7 + b[k].max(0) * 7;
+                    out |= hi < 0;
+                    full &= lo >= 0;
+                    e_blk[k] = e;
+                }
+                if !out {
+                    // Lanes inside the triangle's box (the block may overhang it).
+                    let px = i32x8::splat(r.x0 + bx) + LANE_I;
+                    let in_box =
+                        px.cmp_gt(i32x8::splat(bx0 - 1)) & px.cmp_lt(i32x8::splat(bx1 + 1));
+                    let fx = f32x8::from_i32x8(px) - f32x8::splat(t.x_ref);
+                    let zrow = zc + zdx * fx;
+                    let g = (bx as usize) / LANES;
+                    for row in row0..=row1 {
+                        let cov = if full {
+                            in_box
+                        } else {
+                            let dr = row - by;
+                            let e0 = i32x8::splat(e_blk[0] + b[0] * dr) + lane_a[0];
+                            let e1 = i32x8::splat(e_blk[1] + b[1] * dr) + lane_a[1];
+                            let e2 = i32x8::splat(e_blk[2] + b[2] * dr) + lane_a[2];
+                            // All three >= 0 exactly when their OR has no sign bit.
+                            (e0 | e1 | e2).cmp_gt(i32x8::splat(-1)) & in_box
+                        };
+                        if cov.none() {
+                            continue;
+                        }
+                        let py = r.y0 + row;
+                        let fy = py as f32 - t.y_ref;
+                        let z = (zrow + f32x8::splat(t.z.dy * fy)).max(zmin).min(zmax);
+                        let slot = row as usize * groups_per_row + g;
+                        let old = self.depth[slot];
+                        let mut pass: i32x8 = bytemuck::cast(z.cmp_lt(old));
+                        pass &= cov;
+                        if alpha_tested && pass.any() {
+                            let mut m = pass.to_array();
+                            for (l, lane) in m.iter_mut().enumerate() {
+                                if *lane != 0 && !alpha.keep(id, r.x0 + bx + l as i32, py) {
+                                    *lane = 0;
+                                }
+                            }
+                            pass = i32x8::new(m);
+                        }
+                        if pass.none() {
+                            continue;
+                        }
+                        let pass_f: f32x8 = bytemuck::cast(pass);
+                        self.depth[slot] = pass_f.blend(z, old);
+                        self.vis[slot] = pass.blend(id_v, self.vis[slot]);
+                    }
+                }
+                bx += 8;
+            }
+            by += 8;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::{setup_triangle, SetupVertex};
+    use crate::vertex::{ScreenVertex, Viewport};
+
+    fn tri(vp: &Viewport, p: [(f32, f32, f32); 3]) -> TriSetup {
+        let v = [0, 1, 2].map(|i| {
+            SetupVertex::original(
+                ScreenVertex {
+                    x: ((p[i].0 - vp.cx as f32) * 256.0).round() as i32,
+                    y: ((p[i].1 - vp.cy as f32) * 256.0).round() as i32,
+                    z: p[i].2,
+                    inv_w: 1.0,
+                },
+                i,
+            )
+        });
+        setup_triangle(v, vp, false, 0, 0).unwrap().0
+    }
+
+    /// The SIMD tile rasterizer agrees with the scalar `covers`/`depth_at` reference.
+    #[test]
+    fn simd_matches_scalar_reference() {
+        let vp = Viewport::new(100, 70);
+        let grid = crate::binning::TileGrid::new(100, 70, 32);
+        let tris = [
+            tri(&vp, [(3.3, 2.7, 0.2), (97.1, 11.9, 0.9), (40.6, 68.2, 0.5)]),
+            tri(
+                &vp,
+                [(50.0, -20.0, 0.1), (120.0, 40.0, 0.3), (10.0, 90.0, 0.7)],
+            ),
+            tri(
+                &vp,
+                [(10.25, 10.5, 0.3), (10.25, 60.5, 0.3), (11.0, 30.0, 0.3)],
+            ),
+        ];
+        for (ti, t) in tris.iter().enumerate() {
+            for tile in 0..grid.count() {
+                let r = grid.rect(tile);
+                let mut tr = TileRaster::new(32);
+                tr.draw(&r, t, ti as u32, &NoAlphaTest);
+                for y in 0..r.h {
+                    for x in 0..r.w {
+                        let (px, py) = (r.x0 + x, r.y0 + y);
+                        let want = t.covers(px, py);
+                        let got = tr.vis_at(x as usize, y as usize) == ti as u32;
+                        assert_eq!(got, want, "tri {ti} pixel {px},{py}");
+                        if want {
+                            assert_eq!(tr.depth_at(x as usize, y as usize), t.depth_at(px, py));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_fragment_wins_in_either_order() {
+        let vp = Viewport::new(16, 16);
+        let r = crate::binning::TileGrid::new(16, 16, 16).rect(0);
+        let near = tri(&vp, [(0.0, 0.0, 0.3), (16.0, 0.0, 0.3), (0.0, 16.0, 0.3)]);
+        let far = tri(&vp, [(0.0, 0.0, 0.6), (16.0, 0.0, 0.6), (0.0, 16.0, 0.6)]);
+        for order in [[(0u32, &near), (1, &far)], [(1, &far), (0, &near)]] {
+            let mut tr = TileRaster::new(16);
+            for (id, t) in order {
+                tr.draw(&r, t, id, &NoAlphaTest);
+            }
+            assert_eq!(tr.vis_at(2, 2), 0);
+            assert_eq!(tr.depth_at(2, 2), 0.3);
+            assert_eq!(tr.vis_at(15, 15), NO_TRIANGLE);
+            assert_eq!(tr.depth_at(15, 15), 1.0);
+        }
+        // Equal depth: LESS keeps the first.
+        let mut tr = TileRaster::new(16);
+        tr.draw(&r, &near, 5, &NoAlphaTest);
+        tr.draw(&r, &near, 6, &NoAlphaTest);
+        assert_eq!(tr.vis_at(1, 1), 5);
+    }
+}

@@ -1,0 +1,397 @@
+//! Stage 3, triangle set-up: snapped vertices to edge equations, a depth plane, perspective
+//! barycentric planes and a pixel bounding box.
+//!
+//! Conventions (the module a reader checks first when two renderers disagree):
+//! * window space: x right, y **down**, pixel `(px, py)` covers `[px, px+1) × [py, py+1)`, its
+//!   sample at the centre `(px + 0.5, py + 0.5)`;
+//! * vertices are snapped to [`SUBPIXEL_BITS`](crate::limits::SUBPIXEL_BITS) = 8 fractional bits
+//!   (round to nearest, ties to even) relative to the target's centre pixel;
+//! * triangles are re-ordered so the signed area is positive; a triangle is front-facing when its
+//!   original order is counter-clockwise as seen on screen (OpenGL's default, `GL_CCW`);
+//! * coverage: a sample is inside when all three edge functions are positive, or zero on a *top*
+//!   edge (exactly horizontal, the other vertex below it) or a *left* edge (D3D's top-left rule),
+//!   so two triangles sharing an edge cover each sample on it exactly once;
+//! * depth: the window depth `z_ndc / 2 + 1/2` interpolated linearly in screen space (a plane
+//!   through the snapped vertices), clamped to the triangle's depth range;
+//! * attributes: perspective-correct, from planes of `β_k / w` and `1 / w` (`β` = barycentric
+//!   weights of the source triangle's corners), so clipped triangles interpolate the source.
+//!
+//! Edge function of the edge `a → b` at sample `P`, in sub-pixel units:
+//! `E(P) = (b.x − a.x)(P.y − a.y) − (b.y − a.y)(P.x − a.x)`. Samples step by whole pixels, i.e.
+//! by multiples of 256, so `E + bias >= 0` ⇔ `⌊(K + bias) / 256⌋ + a·px + b·py >= 0` with
+//! integer per-pixel steps `a = −Δy`, `b = Δx`: the rasterizer only ever needs the integer
+//! `q0 = ⌊(K + bias)/256⌋` and the steps (see [`TriSetup::edge_at`]).
+
+use crate::clip::ClipVertex;
+use crate::limits::SUBPIXEL_ONE;
+use crate::vertex::{ScreenVertex, Viewport};
+use glam::Vec3;
+
+/// A linear function of the pixel position, evaluated relative to a reference point:
+/// `f(px, py) = c + dx · (px − x_ref) + dy · (py − y_ref)`, in that order of operations.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Plane {
+    /// Value at the reference point.
+    pub c: f32,
+    /// Change per pixel in x.
+    pub dx: f32,
+    /// Change per pixel in y.
+    pub dy: f32,
+}
+
+impl Plane {
+    /// Evaluates at an offset `(fx, fy)` from the reference point.
+    #[inline(always)]
+    pub fn eval(&self, fx: f32, fy: f32) -> f32 {
+        self.c + self.dx * fx + self.dy * fy
+    }
+}
+
+/// The rasterizer's view of a triangle.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TriSetup {
+    /// Edge steps per pixel in x (`−Δy`), edges `v0→v1`, `v1→v2`, `v2→v0`.
+    pub a: [i32; 3],
+    /// Edge steps per pixel in y (`Δx`).
+    pub b: [i32; 3],
+    /// Edge values at pixel `(0, 0)`, floor-divided by 256, fill-rule bias included.
+    pub q0: [i64; 3],
+    /// Inclusive pixel bounds `[x0, y0, x1, y1]`, clipped to the target; never empty.
+    pub bbox: [i32; 4],
+    /// Window depth.
+    pub z: Plane,
+    /// Depth range of the vertices (interpolated depth is clamped to it).
+    pub zmin: f32,
+    /// See [`TriSetup::zmin`].
+    pub zmax: f32,
+    /// Pixel-space reference point of the planes (vertex 0, relative to pixel centres).
+    pub x_ref: f32,
+    /// See [`TriSetup::x_ref`].
+    pub y_ref: f32,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+/// The triangle's material discards texels by alpha (it needs a per-pixel test in raster).
+pub const FLAG_ALPHA_TEST: u32 = 1;
+/// The triangle was front-facing.
+pub const FLAG_FRONT: u32 = 2;
+
+impl TriSetup {
+    /// Edge `k`'s value at pixel `(px, py)` in per-pixel units; covered iff all three are >= 0.
+    #[inline]
+    pub fn edge_at(&self, k: usize, px: i32, py: i32) -> i64 {
+        self.q0[k] + self.a[k] as i64 * px as i64 + self.b[k] as i64 * py as i64
+    }
+
+    /// Whether pixel `(px, py)` is covered (the scalar reference of the SIMD rasterizer).
+    #[inline]
+    pub fn covers(&self, px: i32, py: i32) -> bool {
+        px >= self.bbox[0]
+            && px <= self.bbox[2]
+            && py >= self.bbox[1]
+            && py <= self.bbox[3]
+            && (0..3).all(|k| self.edge_at(k, px, py) >= 0)
+    }
+
+    /// The interpolated, clamped depth at pixel `(px, py)`.
+    #[inline]
+    pub fn depth_at(&self, px: i32, py: i32) -> f32 {
+        self.z
+            .eval(px as f32 - self.x_ref, py as f32 - self.y_ref)
+            .clamp(self.zmin, self.zmax)
+    }
+}
+
+/// What the g-buffer pass needs to interpolate a triangle's attributes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TriAttr {
+    /// Index of the source triangle in the scene.
+    pub src: u32,
+    /// `1/w`.
+    pub w: Plane,
+    /// `β1 / w`: source corner 1's weight, divided by w.
+    pub b1: Plane,
+    /// `β2 / w`.
+    pub b2: Plane,
+    /// Reference point (same as the [`TriSetup`]'s).
+    pub x_ref: f32,
+    /// See [`TriAttr::x_ref`].
+    pub y_ref: f32,
+}
+
+impl TriAttr {
+    /// Perspective-correct weights `(β0, β1, β2)` of the source corners and the clip `w` at a
+    /// pixel.
+    #[inline]
+    pub fn weights(&self, px: i32, py: i32) -> (Vec3, f32) {
+        let fx = px as f32 - self.x_ref;
+        let fy = py as f32 - self.y_ref;
+        let iw = self.w.eval(fx, fy);
+        let w = 1.0 / iw;
+        let b1 = self.b1.eval(fx, fy) * w;
+        let b2 = self.b2.eval(fx, fy) * w;
+        (Vec3::new(1.0 - b1 - b2, b1, b2), w)
+    }
+}
+
+/// Why a triangle produced no set-up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rejected {
+    /// Zero area after snapping.
+    Degenerate,
+    /// Back-facing with culling on.
+    BackFace,
+    /// No pixel centre inside its bounding box (or the box is off the target).
+    NoSamples,
+    /// A non-finite depth or `1/w` (degenerate projection).
+    NonFinite,
+}
+
+/// One corner as set-up sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct SetupVertex {
+    /// Snapped window position and depth.
+    pub s: ScreenVertex,
+    /// Source-triangle weights.
+    pub bary: Vec3,
+}
+
+impl SetupVertex {
+    /// A corner of an unclipped triangle (weight 1 on source corner `i`).
+    #[inline]
+    pub fn original(s: ScreenVertex, i: usize) -> SetupVertex {
+        let mut bary = Vec3::ZERO;
+        bary[i] = 1.0;
+        SetupVertex { s, bary }
+    }
+
+    /// A corner produced by the clipper.
+    #[inline]
+    pub fn clipped(c: &ClipVertex, vp: &Viewport) -> SetupVertex {
+        SetupVertex {
+            s: vp.project(c.pos),
+            bary: c.bary,
+        }
+    }
+}
+
+#[inline]
+fn ceil_div(a: i32, b: i32) -> i32 {
+    -(-a).div_euclid(b)
+}
+
+/// Sets up one triangle for a viewport. `cull_back` drops back-facing triangles.
+#[inline]
+pub fn setup_triangle(
+    v: [SetupVertex; 3],
+    vp: &Viewport,
+    cull_back: bool,
+    src: u32,
+    flags: u32,
+) -> Result<(TriSetup, TriAttr), Rejected> {
+    let [v0, mut v1, mut v2] = v;
+    let area = (v1.s.x as i64 - v0.s.x as i64) * (v2.s.y as i64 - v0.s.y as i64)
+        - (v2.s.x as i64 - v0.s.x as i64) * (v1.s.y as i64 - v0.s.y as i64);
+    if area == 0 {
+        return Err(Rejected::Degenerate);
+    }
+    // y points down, so counter-clockwise on screen has negative area here.
+    let front = area < 0;
+    if cull_back && !front {
+        return Err(Rejected::BackFace);
+    }
+    let area = if front {
+        std::mem::swap(&mut v1, &mut v2);
+        -area
+    } else {
+        area
+    };
+
+    // Pixel box: pixels whose centre lies in the snapped vertices' box.
+    let one = SUBPIXEL_ONE;
+    let half = one / 2;
+    let xmin = v0.s.x.min(v1.s.x).min(v2.s.x);
+    let xmax = v0.s.x.max(v1.s.x).max(v2.s.x);
+    let ymin = v0.s.y.min(v1.s.y).min(v2.s.y);
+    let ymax = v0.s.y.max(v1.s.y).max(v2.s.y);
+    let x0 = (vp.cx + ceil_div(xmin - half, one)).max(0);
+    let x1 = (vp.cx + (xmax - half).div_euclid(one)).min(vp.width as i32 - 1);
+    let y0 = (vp.cy + ceil_div(ymin - half, one)).max(0);
+    let y1 = (vp.cy + (ymax - half).div_euclid(one)).min(vp.height as i32 - 1);
+    if x0 > x1 || y0 > y1 {
+        return Err(Rejected::NoSamples);
+    }
+    let finite = |s: &ScreenVertex| s.z.is_finite() && s.inv_w.is_finite() && s.inv_w > 0.0;
+    if !(finite(&v0.s) && finite(&v1.s) && finite(&v2.s)) {
+        return Err(Rejected::NonFinite);
+    }
+
+    // Edges with the top-left bias folded into the constant.
+    let verts = [v0.s, v1.s, v2.s];
+    let mut t = TriSetup {
+        bbox: [x0, y0, x1, y1],
+        flags: flags | if front { FLAG_FRONT } else { 0 },
+        ..TriSetup::default()
+    };
+    let ox = (half - vp.cx * one) as i64;
+    let oy = (half - vp.cy * one) as i64;
+    for k in 0..3 {
+        let (a, b) = (verts[k], verts[(k + 1) % 3]);
+        let dx = b.x as i64 - a.x as i64;
+        let dy = b.y as i64 - a.y as i64;
+        let top_left = (dy == 0 && dx > 0) || dy < 0;
+        let bias = if top_left { 0 } else { -1 };
+        let kconst = dx * (oy - a.y as i64) - dy * (ox - a.x as i64) + bias;
+        t.a[k] = -dy as i32;
+        t.b[k] = dx as i32;
+        t.q0[k] = kconst.div_euclid(one as i64);
+    }
+
+    // Planes relative to vertex 0, in pixels from pixel-centre coordinates: pixel px's centre is
+    // at x = px + 0.5, and vertex 0 at cx + X0/256, so fx = px - (cx + X0/256 - 0.5). Both terms
+    // are exact in f32 for the guard band's range.
+    let inv_one = 1.0 / one as f32;
+    t.x_ref = vp.cx as f32 + v0.s.x as f32 * inv_one - 0.5;
+    t.y_ref = vp.cy as f32 + v0.s.y as f32 * inv_one - 0.5;
+    let e1x = (v1.s.x - v0.s.x) as f32 * inv_one;
+    let e1y = (v1.s.y - v0.s.y) as f32 * inv_one;
+    let e2x = (v2.s.x - v0.s.x) as f32 * inv_one;
+    let e2y = (v2.s.y - v0.s.y) as f32 * inv_one;
+    let inv_area = (one as f32 * one as f32) / area as f32;
+    let plane = |f0: f32, f1: f32, f2: f32| {
+        let (d1, d2) = (f1 - f0, f2 - f0);
+        Plane {
+            c: f0,
+            dx: (d1 * e2y - d2 * e1y) * inv_area,
+            dy: (d2 * e1x - d1 * e2x) * inv_area,
+        }
+    };
+    t.z = plane(v0.s.z, v1.s.z, v2.s.z);
+    t.zmin = v0.s.z.min(v1.s.z).min(v2.s.z);
+    t.zmax = v0.s.z.max(v1.s.z).max(v2.s.z);
+    let (w0, w1, w2) = (v0.s.inv_w, v1.s.inv_w, v2.s.inv_w);
+    let attr = TriAttr {
+        src,
+        w: plane(w0, w1, w2),
+        b1: plane(v0.bary.y * w0, v1.bary.y * w1, v2.bary.y * w2),
+        b2: plane(v0.bary.z * w0, v1.bary.z * w1, v2.bary.z * w2),
+        x_ref: t.x_ref,
+        y_ref: t.y_ref,
+    };
+    Ok((t, attr))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A triangle from pixel-space corners (y down), depth and 1/w per corner.
+    fn tri(p: [(f32, f32); 3], vp: &Viewport) -> [SetupVertex; 3] {
+        let mut out = [SetupVertex::original(ScreenVertex::default(), 0); 3];
+        for i in 0..3 {
+            let s = ScreenVertex {
+                x: ((p[i].0 - vp.cx as f32) * 256.0).round() as i32,
+                y: ((p[i].1 - vp.cy as f32) * 256.0).round() as i32,
+                z: 0.25 + 0.25 * i as f32,
+                inv_w: 1.0,
+            };
+            out[i] = SetupVertex::original(s, i);
+        }
+        out
+    }
+
+    fn coverage(t: &TriSetup, w: i32, h: i32) -> Vec<(i32, i32)> {
+        let mut v = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                if t.covers(x, y) {
+                    v.push((x, y));
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn top_left_rule_on_edges_through_pixel_centres() {
+        let vp = Viewport::new(8, 8);
+        // A right triangle whose left edge (x = 2.5) and top edge (y = 2.5) pass through pixel
+        // centres: samples on them are in; the hypotenuse x + y = 10 also runs through centres,
+        // and as a right/bottom edge its samples are out.
+        for order in [[0, 1, 2], [0, 2, 1]] {
+            let p = [(2.5, 2.5), (7.5, 2.5), (2.5, 7.5)];
+            let t = tri([p[order[0]], p[order[1]], p[order[2]]], &vp);
+            let (s, _) = setup_triangle(t, &vp, false, 0, 0).unwrap();
+            let cov = coverage(&s, 8, 8);
+            for y in 0..8 {
+                for x in 0..8 {
+                    let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+                    let want = cx >= 2.5 && cy >= 2.5 && cx + cy < 10.0;
+                    assert_eq!(cov.contains(&(x, y)), want, "pixel {x},{y} order {order:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn shared_edge_covers_every_sample_once() {
+        let vp = Viewport::new(16, 16);
+        // A quad split along a diagonal through many pixel centres, both diagonals.
+        let q = [(1.5, 1.5), (14.5, 1.5), (14.5, 14.5), (1.5, 14.5)];
+        for diag in [[0, 1, 2, 0, 2, 3], [0, 1, 3, 1, 2, 3]] {
+            let mut count = vec![0; 256];
+            for k in 0..2 {
+                let idx = &diag[k * 3..k * 3 + 3];
+                let t = tri([q[idx[0]], q[idx[1]], q[idx[2]]], &vp);
+                let (s, _) = setup_triangle(t, &vp, false, 0, 0).unwrap();
+                for (x, y) in coverage(&s, 16, 16) {
+                    count[(y * 16 + x) as usize] += 1;
+                }
+            }
+            for y in 0..16 {
+                for x in 0..16 {
+                    let inside = (1..14).contains(&x) && (1..14).contains(&y);
+                    let want = if inside { 1 } else { 0 };
+                    assert_eq!(count[y * 16 + x], want, "pixel {x},{y}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_and_back_faces_are_rejected() {
+        let vp = Viewport::new(8, 8);
+        let line = tri([(1.0, 1.0), (4.0, 4.0), (6.0, 6.0)], &vp);
+        assert_eq!(
+            setup_triangle(line, &vp, false, 0, 0),
+            Err(Rejected::Degenerate)
+        );
+        // Counter-clockwise on screen (y down): (1,1) -> (1,6) -> (6,1).
+        let ccw = tri([(1.0, 1.0), (1.0, 6.0), (6.0, 1.0)], &vp);
+        let (s, _) = setup_triangle(ccw, &vp, true, 0, 0).unwrap();
+        assert!(s.flags & FLAG_FRONT != 0);
+        let cw = tri([(1.0, 1.0), (6.0, 1.0), (1.0, 6.0)], &vp);
+        assert_eq!(setup_triangle(cw, &vp, true, 0, 0), Err(Rejected::BackFace));
+        let tiny = tri([(1.1, 1.1), (1.3, 1.1), (1.1, 1.3)], &vp);
+        assert_eq!(
+            setup_triangle(tiny, &vp, false, 0, 0),
+            Err(Rejected::NoSamples)
+        );
+    }
+
+    #[test]
+    fn planes_interpolate_vertex_values() {
+        let vp = Viewport::new(16, 16);
+        let t = tri([(0.5, 0.5), (10.5, 0.5), (0.5, 10.5)], &vp);
+        let (s, a) = setup_triangle(t, &vp, false, 7, 0).unwrap();
+        // At the vertices' pixel centres the depth plane gives the vertex depths.
+        assert!((s.depth_at(0, 0) - 0.25).abs() < 1e-6);
+        assert!((s.depth_at(10, 0) - 0.5).abs() < 1e-6);
+        assert!((s.depth_at(0, 10) - 0.75).abs() < 1e-6);
+        let (b, w) = a.weights(10, 0);
+        assert!((b - Vec3::Y).abs().max_element() < 1e-6, "{b}");
+        assert!((w - 1.0).abs() < 1e-6);
+        assert_eq!(a.src, 7);
+    }
+}

@@ -1,0 +1,125 @@
+//! Texture sampling and colour encoding: bilinear filtering with wrap-around addressing, sRGB
+//! decoding of colour texels, and the output transfer functions.
+
+use crate::scene::Texture;
+use glam::{Vec2, Vec4};
+use std::sync::OnceLock;
+
+/// sRGB-encoded byte → linear value.
+pub fn srgb_to_linear_table() -> &'static [f32; 256] {
+    static T: OnceLock<[f32; 256]> = OnceLock::new();
+    T.get_or_init(|| {
+        let mut t = [0.0; 256];
+        for (i, v) in t.iter_mut().enumerate() {
+            let c = i as f32 / 255.0;
+            *v = if c <= 0.04045 {
+                c / 12.92
+            } else {
+                ((c + 0.055) / 1.055).powf(2.4)
+            };
+        }
+        t
+    })
+}
+
+/// Entries of the linear → sRGB byte table (12 bits of linear input).
+const ENCODE_STEPS: usize = 4096;
+
+fn linear_to_srgb_table() -> &'static [u8; ENCODE_STEPS] {
+    static T: OnceLock<[u8; ENCODE_STEPS]> = OnceLock::new();
+    T.get_or_init(|| {
+        let mut t = [0u8; ENCODE_STEPS];
+        for (i, v) in t.iter_mut().enumerate() {
+            let c = i as f32 / (ENCODE_STEPS - 1) as f32;
+            let s = if c <= 0.0031308 {
+                c * 12.92
+            } else {
+                1.055 * c.powf(1.0 / 2.4) - 0.055
+            };
+            *v = (s * 255.0).round().clamp(0.0, 255.0) as u8;
+        }
+        t
+    })
+}
+
+/// How shaded colour becomes bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Encoding {
+    /// `round(clamp(c, 0, 1) * 255)`, as `SCENE_SPEC.md` and OpenGL's unorm8 conversion do.
+    #[default]
+    Linear,
+    /// The sRGB transfer function (through a 4096-entry table).
+    Srgb,
+}
+
+impl Encoding {
+    /// Encodes one channel.
+    #[inline]
+    pub fn encode(self, c: f32) -> u8 {
+        // NaN maps to 0 (`clamp` keeps NaN, `as u8` turns it into 0).
+        let c = c.clamp(0.0, 1.0);
+        match self {
+            Encoding::Linear => (c * 255.0 + 0.5) as u8,
+            Encoding::Srgb => linear_to_srgb_table()
+                [(c * (ENCODE_STEPS - 1) as f32 + 0.5) as usize & (ENCODE_STEPS - 1)],
+        }
+    }
+}
+
+/// Bilinear sample with wrap-around addressing at OBJ texture coordinates (`v = 0` is the
+/// image's bottom row). Colour comes back linear (decoded from sRGB); alpha as stored / 255.
+pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
+    let lut = srgb_to_linear_table();
+    let uv = if uv.is_finite() { uv } else { Vec2::ZERO };
+    // Texel centres at half-integers; fract() first keeps huge coordinates in range.
+    let x = uv.x.rem_euclid(1.0) * t.width as f32 - 0.5;
+    let y = (1.0 - uv.y.rem_euclid(1.0)) * t.height as f32 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let wrap = |i: f32, n: u32| (i as i64).rem_euclid(n as i64) as usize;
+    let (xa, xb) = (wrap(x0, t.width), wrap(x0 + 1.0, t.width));
+    let (ya, yb) = (wrap(y0, t.height), wrap(y0 + 1.0, t.height));
+    let w = t.width as usize;
+    let fetch = |x: usize, y: usize| {
+        let p = t.texels[y * w + x];
+        Vec4::new(
+            lut[p[0] as usize],
+            lut[p[1] as usize],
+            lut[p[2] as usize],
+            p[3] as f32 / 255.0,
+        )
+    };
+    let top = fetch(xa, ya).lerp(fetch(xb, ya), fx);
+    let bottom = fetch(xa, yb).lerp(fetch(xb, yb), fx);
+    top.lerp(bottom, fy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_encoding_rounds_like_unorm8() {
+        assert_eq!(Encoding::Linear.encode(0.0), 0);
+        assert_eq!(Encoding::Linear.encode(1.0), 255);
+        assert_eq!(Encoding::Linear.encode(0.5), 128);
+        assert_eq!(Encoding::Linear.encode(-3.0), 0);
+        assert_eq!(Encoding::Linear.encode(f32::NAN), 0);
+        assert_eq!(Encoding::Srgb.encode(1.0), 255);
+        assert_eq!(Encoding::Srgb.encode(0.2158), 128);
+        assert_eq!(Encoding::Srgb.encode(0.0), 0);
+    }
+
+    #[test]
+    fn bilinear_hits_texel_centres_and_wraps() {
+        let t = Texture::new(2, 1, vec![[0, 0, 0, 0], [255, 255, 255, 255]], "t").unwrap();
+        // Centre of texel 0 is u = 0.25, of texel 1 u = 0.75.
+        assert_eq!(sample_bilinear(&t, Vec2::new(0.25, 0.5)).x, 0.0);
+        assert_eq!(sample_bilinear(&t, Vec2::new(0.75, 0.5)).x, 1.0);
+        assert!((sample_bilinear(&t, Vec2::new(0.5, 0.5)).w - 0.5).abs() < 1e-6);
+        // u = 0 lies between texel 1 (wrapped) and texel 0.
+        assert!((sample_bilinear(&t, Vec2::new(0.0, 0.5)).w - 0.5).abs() < 1e-6);
+        assert!((sample_bilinear(&t, Vec2::new(3.25, -7.5)).x).abs() < 1e-6);
+        assert!(sample_bilinear(&t, Vec2::new(f32::NAN, 1e30)).is_finite());
+    }
+}

@@ -1,0 +1,230 @@
+//! Stage 1, the vertex phase: world-space positions to clip space, window coordinates and clip
+//! outcodes, in parallel batches.
+//!
+//! Output ([`Vertices`]) is split by who reads it: the clip-space position (read only for the
+//! few triangles that need clipping), the snapped window vertex (read by every triangle set-up:
+//! one 16-byte load per corner), and the outcode (one byte, read first to classify).
+
+use crate::limits::{GUARD_BAND_MARGIN_PX, GUARD_BAND_PX, SUBPIXEL_ONE};
+use glam::{Mat4, Vec3, Vec4};
+use rayon::prelude::*;
+
+/// The target's pixel grid and the guard band, as the vertex and setup stages need them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Viewport {
+    /// Target width in pixels.
+    pub width: u32,
+    /// Target height in pixels.
+    pub height: u32,
+    /// Pixel column of the fixed-point origin (`width / 2`).
+    pub cx: i32,
+    /// Pixel row of the fixed-point origin (`height / 2`).
+    pub cy: i32,
+    sx: f32,
+    ox: f32,
+    sy: f32,
+    oy: f32,
+    /// Guard band in NDC units: x/y clip planes are `|x| <= gx * w`, `|y| <= gy * w`.
+    pub gx: f32,
+    /// See [`Viewport::gx`].
+    pub gy: f32,
+}
+
+impl Viewport {
+    /// The viewport of a `width × height` target (sizes already validated).
+    pub fn new(width: u32, height: u32) -> Viewport {
+        let cx = (width / 2) as i32;
+        let cy = (height / 2) as i32;
+        let one = SUBPIXEL_ONE as f32;
+        let band = GUARD_BAND_PX as f32 - GUARD_BAND_MARGIN_PX;
+        Viewport {
+            width,
+            height,
+            cx,
+            cy,
+            // window x - cx = ndc_x * W/2 + (W/2 - cx), in sub-pixels
+            sx: width as f32 * 0.5 * one,
+            ox: (width as f32 * 0.5 - cx as f32) * one,
+            // window y grows downwards: y - cy = -ndc_y * H/2 + (H/2 - cy)
+            sy: -(height as f32) * 0.5 * one,
+            oy: (height as f32 * 0.5 - cy as f32) * one,
+            gx: band / (width as f32 * 0.5),
+            gy: band / (height as f32 * 0.5),
+        }
+    }
+
+    /// Sub-pixel x of the centre of pixel column `px`.
+    #[inline]
+    pub fn center_x(&self, px: i32) -> i32 {
+        (px - self.cx) * SUBPIXEL_ONE + SUBPIXEL_ONE / 2
+    }
+
+    /// Sub-pixel y of the centre of pixel row `py`.
+    #[inline]
+    pub fn center_y(&self, py: i32) -> i32 {
+        (py - self.cy) * SUBPIXEL_ONE + SUBPIXEL_ONE / 2
+    }
+
+    /// Perspective divide, viewport transform and snapping of one clip-space vertex.
+    ///
+    /// Rounds to the nearest sub-pixel (ties to even). The clamp only matters for vertices
+    /// outside the guard band, which clipping keeps away from set-up.
+    #[inline]
+    pub fn project(&self, c: Vec4) -> ScreenVertex {
+        let inv_w = 1.0 / c.w;
+        let lim = (GUARD_BAND_PX * SUBPIXEL_ONE) as f32;
+        let x = (c.x * inv_w * self.sx + self.ox)
+            .round_ties_even()
+            .clamp(-lim, lim);
+        let y = (c.y * inv_w * self.sy + self.oy)
+            .round_ties_even()
+            .clamp(-lim, lim);
+        ScreenVertex {
+            x: x as i32,
+            y: y as i32,
+            z: c.z * inv_w * 0.5 + 0.5,
+            inv_w,
+        }
+    }
+
+    /// The outcode of a clip-space vertex: which planes it is outside of.
+    #[inline]
+    pub fn outcode(&self, c: Vec4) -> u8 {
+        if !c.is_finite() {
+            return OUT_NONFINITE;
+        }
+        // The same expressions as the clipper's plane distances, so both agree on "inside".
+        let mut code = 0;
+        for (plane, bit) in [OUT_NEAR, OUT_FAR, OUT_LEFT, OUT_RIGHT, OUT_BOTTOM, OUT_TOP]
+            .into_iter()
+            .enumerate()
+        {
+            if crate::clip::plane_distance(plane, c, self.gx, self.gy) < 0.0 {
+                code |= bit;
+            }
+        }
+        code
+    }
+}
+
+/// Outside the near plane `z >= -w`.
+pub const OUT_NEAR: u8 = 1;
+/// Outside the far plane `z <= w`.
+pub const OUT_FAR: u8 = 2;
+/// Left of the guard band.
+pub const OUT_LEFT: u8 = 4;
+/// Right of the guard band.
+pub const OUT_RIGHT: u8 = 8;
+/// Below the guard band.
+pub const OUT_BOTTOM: u8 = 16;
+/// Above the guard band.
+pub const OUT_TOP: u8 = 32;
+/// A coordinate is NaN or infinite: the triangle is dropped.
+pub const OUT_NONFINITE: u8 = 64;
+
+/// A vertex after perspective divide and snapping.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(16))]
+pub struct ScreenVertex {
+    /// Sub-pixel x relative to the viewport centre column ([`Viewport::cx`]).
+    pub x: i32,
+    /// Sub-pixel y relative to the viewport centre row, growing downwards.
+    pub y: i32,
+    /// Window depth in [0, 1] for vertices inside the near and far planes.
+    pub z: f32,
+    /// `1 / w_clip`.
+    pub inv_w: f32,
+}
+
+/// The vertex phase's output, reused across frames.
+#[derive(Default, Debug)]
+pub struct Vertices {
+    /// Clip-space positions.
+    pub clip: Vec<Vec4>,
+    /// Snapped window-space vertices (meaningful where the outcode is 0).
+    pub screen: Vec<ScreenVertex>,
+    /// Outcodes (`OUT_*` bits).
+    pub outcode: Vec<u8>,
+}
+
+/// Vertices per parallel batch: large enough to amortise scheduling, small enough to balance.
+const BATCH: usize = 4096;
+
+/// Transforms every position: `clip = eye_rel_clip * (p - eye)`.
+pub fn transform(
+    positions: &[Vec3],
+    eye: Vec3,
+    eye_rel_clip: &Mat4,
+    vp: &Viewport,
+    out: &mut Vertices,
+) {
+    let n = positions.len();
+    out.clip.resize(n, Vec4::ZERO);
+    out.screen.resize(n, ScreenVertex::default());
+    out.outcode.resize(n, 0);
+    positions
+        .par_chunks(BATCH)
+        .zip(out.clip.par_chunks_mut(BATCH))
+        .zip(out.screen.par_chunks_mut(BATCH))
+        .zip(out.outcode.par_chunks_mut(BATCH))
+        .for_each(|(((p, c), s), o)| {
+            for i in 0..p.len() {
+                let clip = *eye_rel_clip * (p[i] - eye).extend(1.0);
+                c[i] = clip;
+                let code = vp.outcode(clip);
+                o[i] = code;
+                s[i] = if code == 0 {
+                    vp.project(clip)
+                } else {
+                    ScreenVertex::default()
+                };
+            }
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixel_centres_map_to_ndc_as_gl_does() {
+        let vp = Viewport::new(4, 2);
+        // NDC (-1, 1) is the top-left corner of the target: 2 pixels left of and 1 above the
+        // origin pixel (2, 1).
+        let s = vp.project(Vec4::new(-1.0, 1.0, 0.0, 1.0));
+        assert_eq!((s.x, s.y), (-2 * SUBPIXEL_ONE, -SUBPIXEL_ONE));
+        // The centre of pixel (0, 0) is at NDC (-0.75, 0.5).
+        let s = vp.project(Vec4::new(-0.75, 0.5, 0.0, 1.0));
+        assert_eq!((s.x, s.y), (vp.center_x(0), vp.center_y(0)));
+        assert_eq!(s.z, 0.5);
+    }
+
+    #[test]
+    fn odd_sizes_keep_pixel_centres_on_the_grid() {
+        let vp = Viewport::new(5, 3);
+        let s = vp.project(Vec4::new(0.0, 0.0, -1.0, 1.0));
+        // NDC 0 is the centre of the middle pixel of an odd-sized target.
+        assert_eq!((s.x, s.y), (vp.center_x(2), vp.center_y(1)));
+        assert_eq!(s.z, 0.0);
+    }
+
+    #[test]
+    fn outcodes_flag_each_plane_and_nan() {
+        let vp = Viewport::new(100, 100);
+        assert_eq!(vp.outcode(Vec4::new(0.0, 0.0, 0.0, 1.0)), 0);
+        assert_eq!(vp.outcode(Vec4::new(0.0, 0.0, -2.0, 1.0)), OUT_NEAR);
+        assert_eq!(vp.outcode(Vec4::new(0.0, 0.0, 2.0, 1.0)), OUT_FAR);
+        assert_eq!(vp.outcode(Vec4::new(-1000.0, 0.0, 0.0, 1.0)), OUT_LEFT);
+        assert_eq!(vp.outcode(Vec4::new(0.0, 1000.0, 0.0, 1.0)), OUT_TOP);
+        assert_eq!(
+            vp.outcode(Vec4::new(f32::NAN, 0.0, 0.0, 1.0)),
+            OUT_NONFINITE
+        );
+        assert_eq!(
+            vp.outcode(Vec4::new(0.0, 0.0, 0.0, f32::INFINITY)),
+            OUT_NONFINITE
+        );
+        // Just inside the guard band is inside.
+        assert_eq!(vp.outcode(Vec4::new(vp.gx, 0.0, 0.0, 1.0)), 0);
+    }
+}
