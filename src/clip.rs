@@ -5,7 +5,8 @@
 //! pipeline", part 5):
 //! * a vertex inside every plane leaves the clipper bit for bit unchanged;
 //! * an edge is always cut from its inside end, so cutting `AB` and `BA` gives the same point;
-//! * the planes are applied in one fixed order, to every polygon that needs any clipping;
+//! * the planes are applied in one fixed order ([`CLIP_ORDER`]), to every polygon that needs any
+//!   clipping;
 //! * the inside test is the same expression as the vertex phase's outcode.
 //!
 //! x and y are clipped only against the guard band, so on-screen triangles almost never need
@@ -18,18 +19,25 @@
 //!
 //! Every vertex carries its barycentric weights relative to the source triangle, so set-up can
 //! interpolate the source vertices' attributes without the clipper knowing what they are.
+//!
+//! Plane distances and the clipper's arithmetic are f64: a product of two f32 is exact there, so
+//! the inside test is exact up to one rounding and nothing overflows for any finite input (D3D11
+//! requires inputs up to ±FLT_MAX/16 to never produce NaN or Inf). A vertex whose f32 clip
+//! coordinates overflowed is re-transformed in f64 by the caller.
 
 use crate::limits::MAX_CLIPPED_VERTICES;
 use crate::vertex::Viewport;
-use glam::{Vec3, Vec4};
+use glam::{DVec3, DVec4};
 
 /// A polygon vertex: clip-space position and weights of the source triangle's corners.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClipVertex {
     /// Clip-space position.
-    pub pos: Vec4,
+    pub pos: DVec4,
     /// Barycentric weights of the source triangle's three vertices (sum 1).
-    pub bary: Vec3,
+    pub bary: DVec3,
+    /// `Some(i)` if this is the source triangle's corner `i`, unchanged.
+    pub original: Option<u8>,
 }
 
 /// The clipper's output: a convex polygon, in the winding of the input.
@@ -46,8 +54,9 @@ impl Default for Polygon {
     fn default() -> Self {
         Polygon {
             verts: [ClipVertex {
-                pos: Vec4::ZERO,
-                bary: Vec3::ZERO,
+                pos: DVec4::ZERO,
+                bary: DVec3::ZERO,
+                original: None,
             }; CAP],
             len: 0,
         }
@@ -70,7 +79,7 @@ impl Polygon {
 /// The planes in their fixed order: near, far, left, right, bottom, top. Signed distance,
 /// inside when `>= 0`. The vertex phase's outcode is defined by the same expressions.
 #[inline]
-pub fn plane_distance(plane: usize, c: Vec4, gx: f32, gy: f32) -> f32 {
+pub fn plane_distance(plane: usize, c: DVec4, gx: f64, gy: f64) -> f64 {
     match plane {
         0 => c.z + c.w,
         1 => c.w - c.z,
@@ -84,10 +93,15 @@ pub fn plane_distance(plane: usize, c: Vec4, gx: f32, gy: f32) -> f32 {
 /// Number of clip planes.
 pub const PLANES: usize = 6;
 
+/// The order the clipper applies the planes in: the guard-band sides first, near and far last, so
+/// the near and far cuts (which put vertices exactly on their plane) are not moved by rounding.
+pub const CLIP_ORDER: [usize; PLANES] = [2, 3, 4, 5, 0, 1];
+
 /// Clips a triangle; returns false if nothing is left (or the input is not finite).
-pub fn clip_triangle(tri: [Vec4; 3], vp: &Viewport, out: &mut Polygon) -> bool {
+pub fn clip_triangle(tri: [DVec4; 3], vp: &Viewport, out: &mut Polygon) -> bool {
     let mut a = Polygon::default();
-    let ids = [Vec3::X, Vec3::Y, Vec3::Z];
+    let ids = [DVec3::X, DVec3::Y, DVec3::Z];
+    let (gx, gy) = (vp.gx as f64, vp.gy as f64);
     for i in 0..3 {
         if !tri[i].is_finite() {
             out.len = 0;
@@ -96,16 +110,17 @@ pub fn clip_triangle(tri: [Vec4; 3], vp: &Viewport, out: &mut Polygon) -> bool {
         a.verts[i] = ClipVertex {
             pos: tri[i],
             bary: ids[i],
+            original: Some(i as u8),
         };
     }
     a.len = 3;
     let mut b = Polygon::default();
     let (mut src, mut dst) = (&mut a, &mut b);
-    for plane in 0..PLANES {
-        let mut d = [0.0f32; CAP];
+    for plane in CLIP_ORDER {
+        let mut d = [0.0f64; CAP];
         let mut any_out = false;
         for (di, v) in d.iter_mut().zip(&src.verts[..src.len]) {
-            *di = plane_distance(plane, v.pos, vp.gx, vp.gy);
+            *di = plane_distance(plane, v.pos, gx, gy);
             any_out |= *di < 0.0;
         }
         if !any_out {
@@ -146,6 +161,7 @@ pub fn clip_triangle(tri: [Vec4; 3], vp: &Viewport, out: &mut Polygon) -> bool {
                 dst.verts[dst.len] = ClipVertex {
                     pos,
                     bary: p.bary + (q.bary - p.bary) * t,
+                    original: None,
                 };
                 dst.len += 1;
             }
@@ -168,108 +184,128 @@ pub fn clip_triangle(tri: [Vec4; 3], vp: &Viewport, out: &mut Polygon) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vertex::OUT_NONFINITE;
 
     fn vp() -> Viewport {
         Viewport::new(64, 64)
     }
 
-    fn inside(c: Vec4, vp: &Viewport) -> bool {
+    fn v(x: f64, y: f64, z: f64, w: f64) -> DVec4 {
+        DVec4::new(x, y, z, w)
+    }
+
+    /// Inside the clip volume widened by the guard band, up to rounding relative to `scale`, the
+    /// magnitude of the input coordinates.
+    fn inside_scaled(c: DVec4, vp: &Viewport, scale: f64) -> bool {
+        let tol = 1e-12 * scale;
+        c.z >= -c.w - tol
+            && c.z <= c.w + tol
+            && c.x.abs() <= vp.gx as f64 * c.w + tol
+            && c.y.abs() <= vp.gy as f64 * c.w + tol
+    }
+
+    fn inside(c: DVec4, vp: &Viewport) -> bool {
         // Exact for near/far (vertices are put on the plane); a hair of rounding on the sides.
-        let tol = 1e-5 * c.w.abs().max(1.0);
+        let tol = 1e-9 * c.w.abs().max(1.0);
         c.z >= -c.w
             && c.z <= c.w
-            && c.x.abs() <= vp.gx * c.w + tol
-            && c.y.abs() <= vp.gy * c.w + tol
+            && c.x.abs() <= vp.gx as f64 * c.w + tol
+            && c.y.abs() <= vp.gy as f64 * c.w + tol
     }
 
     #[test]
     fn inside_triangle_passes_unchanged() {
         let t = [
-            Vec4::new(-0.5, -0.5, 0.1, 1.0),
-            Vec4::new(0.5, -0.5, 0.2, 1.0),
-            Vec4::new(0.0, 0.5, 0.3, 1.0),
+            v(-0.5, -0.5, 0.1, 1.0),
+            v(0.5, -0.5, 0.2, 1.0),
+            v(0.0, 0.5, 0.3, 1.0),
         ];
         let mut p = Polygon::default();
         assert!(clip_triangle(t, &vp(), &mut p));
-        let v: Vec<Vec4> = p.vertices().iter().map(|v| v.pos).collect();
-        assert_eq!(v, t.to_vec());
+        let pos: Vec<DVec4> = p.vertices().iter().map(|v| v.pos).collect();
+        assert_eq!(pos, t.to_vec());
+        assert!(p
+            .vertices()
+            .iter()
+            .enumerate()
+            .all(|(i, v)| v.original == Some(i as u8)));
     }
 
     #[test]
     fn near_plane_cut_lands_on_the_plane_and_keeps_inside_vertices() {
         let t = [
-            Vec4::new(0.0, 0.0, -3.0, 1.0), // behind near
-            Vec4::new(0.5, 0.0, 0.0, 1.0),
-            Vec4::new(0.0, 0.5, 0.5, 1.0),
+            v(0.0, 0.0, -3.0, 1.0),
+            v(0.5, 0.0, 0.0, 1.0),
+            v(0.0, 0.5, 0.5, 1.0),
         ];
         let mut p = Polygon::default();
         assert!(clip_triangle(t, &vp(), &mut p));
         assert_eq!(p.vertices().len(), 4);
-        for v in p.vertices() {
-            assert!(v.pos.z >= -v.pos.w, "{v:?}");
-            assert!(inside(v.pos, &vp()));
-            assert!((v.bary.x + v.bary.y + v.bary.z - 1.0).abs() < 1e-6);
-            // Position equals the barycentric combination of the source corners.
-            let recon = t[0] * v.bary.x + t[1] * v.bary.y + t[2] * v.bary.z;
+        for c in p.vertices() {
+            assert!(inside(c.pos, &vp()), "{c:?}");
+            assert!((c.bary.x + c.bary.y + c.bary.z - 1.0).abs() < 1e-12);
+            let recon = t[0] * c.bary.x + t[1] * c.bary.y + t[2] * c.bary.z;
             assert!(
-                (recon - v.pos).abs().max_element() < 1e-5,
+                (recon - c.pos).abs().max_element() < 1e-12,
                 "{recon} vs {}",
-                v.pos
+                c.pos
             );
         }
-        assert!(p.vertices().contains(&ClipVertex {
-            pos: t[1],
-            bary: Vec3::Y
-        }));
-        assert!(p.vertices().iter().any(|v| v.pos.z == -v.pos.w));
+        assert!(p
+            .vertices()
+            .iter()
+            .any(|c| c.pos == t[1] && c.original == Some(1)));
+        assert_eq!(
+            p.vertices().iter().filter(|c| c.pos.z == -c.pos.w).count(),
+            2
+        );
     }
 
     #[test]
     fn outside_triangle_is_empty_and_nan_is_dropped() {
         let mut p = Polygon::default();
         let behind = [
-            Vec4::new(0.0, 0.0, -3.0, 1.0),
-            Vec4::new(0.5, 0.0, -3.0, 1.0),
-            Vec4::new(0.0, 0.5, -3.0, 1.0),
+            v(0.0, 0.0, -3.0, 1.0),
+            v(0.5, 0.0, -3.0, 1.0),
+            v(0.0, 0.5, -3.0, 1.0),
         ];
         assert!(!clip_triangle(behind, &vp(), &mut p));
         let nan = [
-            Vec4::new(f32::NAN, 0.0, 0.0, 1.0),
-            Vec4::new(0.5, 0.0, 0.0, 1.0),
-            Vec4::new(0.0, 0.5, 0.0, 1.0),
+            v(f64::NAN, 0.0, 0.0, 1.0),
+            v(0.5, 0.0, 0.0, 1.0),
+            v(0.0, 0.5, 0.0, 1.0),
         ];
-        assert_eq!(vp().outcode(nan[0]), OUT_NONFINITE);
         assert!(!clip_triangle(nan, &vp(), &mut p));
     }
 
     #[test]
     fn huge_triangle_is_cut_to_the_guard_band_within_the_bound() {
-        let v = vp();
-        let t = [
-            Vec4::new(-1e6, -1e6, 0.0, 1.0),
-            Vec4::new(1e6, -1e6, 0.5, 1.0),
-            Vec4::new(0.0, 1e6, -2.0, 1.0),
-        ];
-        let mut p = Polygon::default();
-        assert!(clip_triangle(t, &v, &mut p));
-        assert!(p.vertices().len() <= MAX_CLIPPED_VERTICES);
-        for c in p.vertices() {
-            assert!(inside(c.pos, &v), "{c:?}");
+        let vp = vp();
+        for s in [1e6, 1e20, 3e38] {
+            let t = [
+                v(-s, -s, 0.0, 1.0),
+                v(s, -s, 0.5, 1.0),
+                v(0.0, s, -2.0, 1.0),
+            ];
+            let mut p = Polygon::default();
+            assert!(clip_triangle(t, &vp, &mut p), "scale {s}");
+            assert!(p.vertices().len() <= MAX_CLIPPED_VERTICES);
+            for c in p.vertices() {
+                assert!(inside(c.pos, &vp), "{c:?}");
+            }
         }
     }
 
     #[test]
     fn shared_edge_is_cut_at_the_same_point_from_both_sides() {
-        let v = vp();
-        let a = Vec4::new(0.0, 0.0, -3.0, 1.0);
-        let b = Vec4::new(0.3, 0.7, 0.5, 1.0);
-        let c = Vec4::new(0.9, -0.2, 0.1, 1.0);
-        let d = Vec4::new(-0.8, 0.1, 0.2, 1.0);
+        let vp = vp();
+        let a = v(0.0, 0.0, -3.0, 1.0);
+        let b = v(0.3, 0.7, 0.5, 1.0);
+        let c = v(0.9, -0.2, 0.1, 1.0);
+        let d = v(-0.8, 0.1, 0.2, 1.0);
         let (mut p, mut q) = (Polygon::default(), Polygon::default());
-        assert!(clip_triangle([a, b, c], &v, &mut p));
-        assert!(clip_triangle([b, a, d], &v, &mut q));
-        let cut: Vec<Vec4> = p
+        assert!(clip_triangle([a, b, c], &vp, &mut p));
+        assert!(clip_triangle([b, a, d], &vp, &mut q));
+        let cut: Vec<DVec4> = p
             .vertices()
             .iter()
             .filter(|x| x.pos.z == -x.pos.w && x.bary.z == 0.0)
@@ -277,5 +313,28 @@ mod tests {
             .collect();
         assert_eq!(cut.len(), 1);
         assert!(q.vertices().iter().any(|x| x.pos == cut[0]));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn clipped_output_is_inside_bounded_and_keeps_originals(
+            c in proptest::array::uniform3(proptest::array::uniform4(-1e4f64..1e4)),
+            scale in proptest::sample::select(vec![1e-3, 1.0, 1e3, 1e30]),
+        ) {
+            let vp = Viewport::new(97, 61);
+            let t = c.map(|v| DVec4::new(v[0], v[1], v[2], v[3].abs() * 0.01 + v[3]) * scale);
+            let mut p = Polygon::default();
+            let mag = t.iter().map(|v| v.abs().max_element()).fold(0.0, f64::max);
+            if clip_triangle(t, &vp, &mut p) {
+                proptest::prop_assert!(p.vertices().len() >= 3 && p.vertices().len() <= MAX_CLIPPED_VERTICES);
+                for v in p.vertices() {
+                    proptest::prop_assert!(inside_scaled(v.pos, &vp, mag), "{:?}", v);
+                    if let Some(i) = v.original {
+                        proptest::prop_assert_eq!(v.pos, t[i as usize]);
+                        proptest::prop_assert_eq!(vp.outcode64(v.pos), 0);
+                    }
+                }
+            }
+        }
     }
 }

@@ -72,3 +72,8 @@ pub use pipeline::{FrameStats, RenderOptions, Renderer};
 pub use scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
 pub use target::{Framebuffer, Target};
 pub use texture::Encoding;
+
+/// The README's examples, compiled and run as doctests.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

@@ -14,13 +14,13 @@ use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
 use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::limits::{self, CHUNK_LOCAL_BITS};
-use crate::raster::{AlphaTest, TileRaster};
+use crate::raster::{count_coverage, AlphaTest, TileRaster};
 use crate::scene::Scene;
 use crate::setup::{setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST};
 use crate::shade::{shade_tile, FrameLights, ShadeParams};
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{sample_bilinear, Encoding};
-use crate::vertex::{transform, Vertices, Viewport, OUT_NONFINITE};
+use crate::vertex::{transform, transform64, Vertices, Viewport, OUT_NONFINITE};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -96,7 +96,7 @@ pub struct FrameStats {
 /// Renders scenes; keeps its thread pool and buffers across frames.
 pub struct Renderer {
     opts: RenderOptions,
-    pool: rayon::ThreadPool,
+    pool: std::sync::Arc<rayon::ThreadPool>,
     verts: Vertices,
     chunks: Vec<ChunkBins>,
     lights: FrameLights,
@@ -161,6 +161,7 @@ impl Renderer {
             .thread_name(|i| format!("tegula-{i}"))
             .build()
             .map_err(|e| Error::Internal(format!("thread pool: {e}")))?;
+        let pool = std::sync::Arc::new(pool);
         Ok(Renderer {
             opts,
             pool,
@@ -197,83 +198,24 @@ impl Renderer {
         camera: &Camera,
         mut target: Target<'_>,
     ) -> Result<FrameStats> {
-        crate::target::validate_size(target.width, target.height)?;
-        camera.validate()?;
-        validate_cheap(scene)?;
         let (w, h) = (target.width, target.height);
-        let vp = Viewport::new(w, h);
-        let grid = TileGrid::new(w, h, self.opts.tile_size);
-        let aspect = w as f32 / h as f32;
-        let m = camera.eye_relative_clip(aspect);
         let layout = GBufferLayout::for_scene(scene);
-        let mut stats = FrameStats {
-            tiles: grid.count(),
-            gbuffer_bytes_per_pixel: layout.bytes_per_pixel(),
-            ..FrameStats::default()
-        };
         let opts = self.opts.clone();
-        let (verts, chunks, lights) = (&mut self.verts, &mut self.chunks, &mut self.lights);
-        self.pool.install(|| {
-            let t0 = Instant::now();
-            transform(&scene.positions, camera.eye, &m, &vp, verts);
-            let t1 = Instant::now();
-            stats.vertex_time = t1 - t0;
-
-            // Front end: contiguous chunks of the input, in parallel.
-            let n = scene.triangles.len();
-            let threads = rayon::current_num_threads().max(1);
-            let target_chunks = (4 * threads).min(limits::MAX_CHUNKS);
-            let chunk_size = n.div_ceil(target_chunks).clamp(4096, limits::MAX_CHUNK_INPUT);
-            let n_chunks = n.div_ceil(chunk_size).max(1);
-            if chunks.len() < n_chunks {
-                chunks.resize_with(n_chunks, ChunkBins::default);
-            }
-            let mat_flags: Vec<u32> = scene
-                .materials
-                .iter()
-                .map(|m| {
-                    if m.alpha_map.is_some() && scene.texcoords.is_some() {
-                        FLAG_ALPHA_TEST
-                    } else {
-                        0
-                    }
-                })
-                .collect();
-            let verts_ref = &*verts;
-            chunks[..n_chunks]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(ci, chunk)| {
-                    let lo = (ci * chunk_size).min(n);
-                    let hi = ((ci + 1) * chunk_size).min(n);
-                    front_end(
-                        chunk,
-                        scene,
-                        lo..hi,
-                        verts_ref,
-                        &vp,
-                        &grid,
-                        opts.cull_back_faces,
-                        &mat_flags,
-                    );
-                });
+        let pool = std::sync::Arc::clone(&self.pool);
+        let r = pool.install(|| {
+            let (grid, n_chunks, mut stats) = self.front(scene, camera, w, h)?;
+            stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
             let t2 = Instant::now();
-            stats.front_time = t2 - t1;
-            for c in &chunks[..n_chunks] {
-                stats.front += c.stats;
-            }
-
-            lights.prepare(scene, camera, &grid);
-            stats.light_tile_pairs = (0..grid.count()).map(|t| lights.binned(t) as u64).sum();
+            self.lights.prepare(scene, camera, &grid);
+            stats.light_tile_pairs = (0..grid.count())
+                .map(|t| self.lights.binned(t) as u64)
+                .sum();
             let t3 = Instant::now();
             stats.light_time = t3 - t2;
 
-            let chunks_ref = &chunks[..n_chunks];
-            let lights_ref = &*lights;
-            let alpha = SceneAlpha {
-                chunks: chunks_ref,
-                scene,
-            };
+            let chunks = &self.chunks[..n_chunks];
+            let lights = &self.lights;
+            let alpha = SceneAlpha { chunks, scene };
             let params = ShadeParams {
                 scene,
                 encoding: opts.encoding,
@@ -285,13 +227,125 @@ impl Renderer {
                 || TileWorker::new(size),
                 |wk, tt| {
                     run_tile(
-                        wk, tt, &grid, chunks_ref, scene, layout, &alpha, &params, lights_ref,
+                        wk, tt, &grid, chunks, scene, layout, &alpha, &params, lights,
                     )
                 },
             );
             stats.tile_time = t3.elapsed();
+            Ok(stats)
         });
-        Ok(stats)
+        r
+    }
+
+    /// How many triangles cover each pixel's sample, with no depth test: the overdraw count of
+    /// the conformance tests (dEQP fill rules, piglit overdraw), through the real vertex,
+    /// clipping, set-up, binning and scan-conversion stages. Row-major, `width * height`.
+    pub fn coverage_counts(
+        &mut self,
+        scene: &Scene,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<Vec<u32>> {
+        let pool = std::sync::Arc::clone(&self.pool);
+        let r = pool.install(|| {
+            let (grid, n_chunks, _) = self.front(scene, camera, width, height)?;
+            let chunks = &self.chunks[..n_chunks];
+            let size = grid.tile as usize;
+            let tiles: Vec<Vec<u32>> = (0..grid.count())
+                .into_par_iter()
+                .map(|tile| {
+                    let rect = grid.rect(tile);
+                    let mut counts = vec![0u32; size * size];
+                    for chunk in chunks {
+                        for &l in chunk.bin(tile) {
+                            count_coverage(&rect, &chunk.tris[l as usize], size, &mut counts);
+                        }
+                    }
+                    counts
+                })
+                .collect();
+            let mut out = vec![0u32; width as usize * height as usize];
+            for (tile, counts) in tiles.iter().enumerate() {
+                let r = grid.rect(tile);
+                for y in 0..r.h as usize {
+                    let row = (r.y0 as usize + y) * width as usize + r.x0 as usize;
+                    out[row..row + r.w as usize]
+                        .copy_from_slice(&counts[y * size..y * size + r.w as usize]);
+                }
+            }
+            Ok(out)
+        });
+        r
+    }
+
+    /// Vertex phase and front end (clip, set-up, binning) into `self.chunks`.
+    fn front(
+        &mut self,
+        scene: &Scene,
+        camera: &Camera,
+        w: u32,
+        h: u32,
+    ) -> Result<(TileGrid, usize, FrameStats)> {
+        crate::target::validate_size(w, h)?;
+        camera.validate()?;
+        validate_cheap(scene)?;
+        let vp = Viewport::new(w, h);
+        let grid = TileGrid::new(w, h, self.opts.tile_size);
+        let m = camera.eye_relative_clip(w as f32 / h as f32);
+        let mut stats = FrameStats {
+            tiles: grid.count(),
+            ..FrameStats::default()
+        };
+        let t0 = Instant::now();
+        transform(&scene.positions, camera.eye, &m, &vp, &mut self.verts);
+        let t1 = Instant::now();
+        stats.vertex_time = t1 - t0;
+
+        // Contiguous chunks of the input, in parallel; bins are read back in chunk order.
+        let n = scene.triangles.len();
+        let threads = rayon::current_num_threads().max(1);
+        let target_chunks = (4 * threads).min(limits::MAX_CHUNKS);
+        let chunk_size = n
+            .div_ceil(target_chunks)
+            .clamp(4096, limits::MAX_CHUNK_INPUT);
+        let n_chunks = n.div_ceil(chunk_size).max(1);
+        if self.chunks.len() < n_chunks {
+            self.chunks.resize_with(n_chunks, ChunkBins::default);
+        }
+        let mat_flags: Vec<u32> = scene
+            .materials
+            .iter()
+            .map(|m| {
+                if m.alpha_map.is_some() && scene.texcoords.is_some() {
+                    FLAG_ALPHA_TEST
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let verts = &self.verts;
+        let fp = FrontParams {
+            vp,
+            grid,
+            cull_back: self.opts.cull_back_faces,
+            mat_flags: &mat_flags,
+            eye: camera.eye,
+            eye_rel_clip: m,
+        };
+        self.chunks[..n_chunks]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(ci, chunk)| {
+                let lo = (ci * chunk_size).min(n);
+                let hi = ((ci + 1) * chunk_size).min(n);
+                front_end(chunk, scene, lo..hi, verts, &fp);
+            });
+        stats.front_time = t1.elapsed();
+        for c in &self.chunks[..n_chunks] {
+            stats.front += c.stats;
+        }
+        Ok((grid, n_chunks, stats))
     }
 }
 
@@ -358,17 +412,25 @@ fn validate_cheap(scene: &Scene) -> Result<()> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What the front end needs besides the scene and the vertices.
+struct FrontParams<'a> {
+    vp: Viewport,
+    grid: TileGrid,
+    cull_back: bool,
+    mat_flags: &'a [u32],
+    eye: glam::Vec3,
+    eye_rel_clip: glam::Mat4,
+}
+
 fn front_end(
     chunk: &mut ChunkBins,
     scene: &Scene,
     range: std::ops::Range<usize>,
     v: &Vertices,
-    vp: &Viewport,
-    grid: &TileGrid,
-    cull_back: bool,
-    mat_flags: &[u32],
+    fp: &FrontParams<'_>,
 ) {
+    let (vp, grid, cull_back, mat_flags) = (&fp.vp, &fp.grid, fp.cull_back, fp.mat_flags);
+    let (eye, eye_rel_clip) = (fp.eye, &fp.eye_rel_clip);
     chunk.clear();
     let nv = v.screen.len();
     let mut poly = Polygon::default();
@@ -409,9 +471,20 @@ fn front_end(
             emit(sv, &mut st, chunk);
         } else {
             st.clipped += 1;
-            if clip_triangle([v.clip[i0], v.clip[i1], v.clip[i2]], vp, &mut poly) {
+            let clip64 = |i: usize| {
+                let c = v.clip[i];
+                if c.is_finite() {
+                    c.as_dvec4()
+                } else {
+                    transform64(scene.positions[i], eye, eye_rel_clip)
+                }
+            };
+            // Corners outside a plane have garbage screen vertices, but the clipper never marks
+            // them as originals.
+            let originals = [v.screen[i0], v.screen[i1], v.screen[i2]];
+            if clip_triangle([clip64(i0), clip64(i1), clip64(i2)], vp, &mut poly) {
                 for fan in poly.fan() {
-                    let sv = fan.map(|c| SetupVertex::clipped(&c, vp));
+                    let sv = fan.map(|c| SetupVertex::clipped(&c, &originals, vp));
                     emit(sv, &mut st, chunk);
                 }
             }

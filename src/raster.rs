@@ -84,112 +84,133 @@ impl TileRaster {
 
     /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
     pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
-        let bx0 = t.bbox[0].max(r.x0);
-        let by0 = t.bbox[1].max(r.y0);
-        let bx1 = t.bbox[2].min(r.x0 + r.w - 1);
-        let by1 = t.bbox[3].min(r.y0 + r.h - 1);
-        if bx0 > bx1 || by0 > by1 {
-            return;
-        }
-        // Edges relative to (bx0, by0); trivially accepted edges become "always 0".
-        let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
-        let mut q = [0i32; 3];
-        let mut a = [0i32; 3];
-        let mut b = [0i32; 3];
-        for k in 0..3 {
-            let e = t.edge_at(k, bx0, by0);
-            let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
-            if e + ak.max(0) * w + bk.max(0) * h < 0 {
-                return;
-            }
-            if e + ak.min(0) * w + bk.min(0) * h < 0 {
-                q[k] = e as i32;
-                a[k] = t.a[k];
-                b[k] = t.b[k];
-            }
-        }
-        let lane_a = [0, 1, 2].map(|k| LANE_I * i32x8::splat(a[k]));
         let alpha_tested = t.flags & FLAG_ALPHA_TEST != 0;
-        let groups_per_row = self.size / LANES;
-        // 8×8 blocks in tile-local coordinates, aligned to the tile.
-        let lx0 = (bx0 - r.x0) & !7;
-        let ly0 = (by0 - r.y0) & !7;
-        let (lx1, ly1) = (bx1 - r.x0, by1 - r.y0);
         let id_v = i32x8::splat(id as i32);
-        let zmin = f32x8::splat(t.zmin);
-        let zmax = f32x8::splat(t.zmax);
-        let zc = f32x8::splat(t.z.c);
-        let zdx = f32x8::splat(t.z.dx);
-        let mut by = ly0;
-        while by <= ly1 {
-            let j0 = r.y0 + by - by0;
-            let row0 = by.max(by0 - r.y0);
-            let row1 = (by + 7).min(ly1);
-            let mut bx = lx0;
-            while bx <= lx1 {
-                let i0 = r.x0 + bx - bx0;
-                // Block classification from its corners.
-                let mut full = true;
-                let mut out = false;
-                let mut e_blk = [0i32; 3];
-                for k in 0..3 {
-                    let e = q[k] + a[k] * i0 + b[k] * j0;
-                    let lo = e + a[k].min(0) * 7 + b[k].min(0) * 7;
-                    let hi = e + a[k].max(0) * 7 + b[k].max(0) * 7;
-                    out |= hi < 0;
-                    full &= lo >= 0;
-                    e_blk[k] = e;
-                }
-                if !out {
-                    // Lanes inside the triangle's box (the block may overhang it).
-                    let px = i32x8::splat(r.x0 + bx) + LANE_I;
-                    let in_box =
-                        px.cmp_gt(i32x8::splat(bx0 - 1)) & px.cmp_lt(i32x8::splat(bx1 + 1));
-                    let fx = f32x8::from_i32x8(px) - f32x8::splat(t.x_ref);
-                    let zrow = zc + zdx * fx;
-                    let g = (bx as usize) / LANES;
-                    for row in row0..=row1 {
-                        let cov = if full {
-                            in_box
-                        } else {
-                            let dr = row - by;
-                            let e0 = i32x8::splat(e_blk[0] + b[0] * dr) + lane_a[0];
-                            let e1 = i32x8::splat(e_blk[1] + b[1] * dr) + lane_a[1];
-                            let e2 = i32x8::splat(e_blk[2] + b[2] * dr) + lane_a[2];
-                            // All three >= 0 exactly when their OR has no sign bit.
-                            (e0 | e1 | e2).cmp_gt(i32x8::splat(-1)) & in_box
-                        };
-                        if cov.none() {
-                            continue;
-                        }
-                        let py = r.y0 + row;
-                        let fy = py as f32 - t.y_ref;
-                        let z = (zrow + f32x8::splat(t.z.dy * fy)).max(zmin).min(zmax);
-                        let slot = row as usize * groups_per_row + g;
-                        let old = self.depth[slot];
-                        let mut pass: i32x8 = bytemuck::cast(z.cmp_lt(old));
-                        pass &= cov;
-                        if alpha_tested && pass.any() {
-                            let mut m = pass.to_array();
-                            for (l, lane) in m.iter_mut().enumerate() {
-                                if *lane != 0 && !alpha.keep(id, r.x0 + bx + l as i32, py) {
-                                    *lane = 0;
-                                }
-                            }
-                            pass = i32x8::new(m);
-                        }
-                        if pass.none() {
-                            continue;
-                        }
-                        let pass_f: f32x8 = bytemuck::cast(pass);
-                        self.depth[slot] = pass_f.blend(z, old);
-                        self.vis[slot] = pass.blend(id_v, self.vis[slot]);
+        let gpr = self.size / LANES;
+        let (depth, vis) = (&mut self.depth, &mut self.vis);
+        walk(r, t, gpr, |slot, px0, py, cov, z| {
+            let old = depth[slot];
+            let mut pass: i32x8 = bytemuck::cast(z.cmp_lt(old));
+            pass &= cov;
+            if alpha_tested && pass.any() {
+                let mut m = pass.to_array();
+                for (l, lane) in m.iter_mut().enumerate() {
+                    if *lane != 0 && !alpha.keep(id, px0 + l as i32, py) {
+                        *lane = 0;
                     }
                 }
-                bx += 8;
+                pass = i32x8::new(m);
             }
-            by += 8;
+            if pass.none() {
+                return;
+            }
+            let pass_f: f32x8 = bytemuck::cast(pass);
+            depth[slot] = pass_f.blend(z, old);
+            vis[slot] = pass.blend(id_v, vis[slot]);
+        });
+    }
+}
+
+/// Adds 1 to `counts[y * size + x]` for every tile-local pixel the triangle covers (no depth
+/// test): the additive-blending overdraw count of the conformance tests.
+pub fn count_coverage(r: &TileRect, t: &TriSetup, size: usize, counts: &mut [u32]) {
+    walk(r, t, size / LANES, |slot, _, _, cov, _| {
+        let base = slot * LANES;
+        for (l, &c) in cov.to_array().iter().enumerate() {
+            counts[base + l] += (c != 0) as u32;
         }
+    });
+}
+
+/// Visits every 8-pixel row group of the triangle's box within the tile that has coverage:
+/// `f(slot, px0, py, coverage mask, depth)` with `slot` the group's index in a tile buffer of
+/// `gpr` groups per row, `(px0, py)` the group's first pixel.
+#[inline(always)]
+fn walk(r: &TileRect, t: &TriSetup, gpr: usize, mut f: impl FnMut(usize, i32, i32, i32x8, f32x8)) {
+    let bx0 = t.bbox[0].max(r.x0);
+    let by0 = t.bbox[1].max(r.y0);
+    let bx1 = t.bbox[2].min(r.x0 + r.w - 1);
+    let by1 = t.bbox[3].min(r.y0 + r.h - 1);
+    if bx0 > bx1 || by0 > by1 {
+        return;
+    }
+    // Edges relative to (bx0, by0); trivially accepted edges become "always 0".
+    let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
+    let mut q = [0i32; 3];
+    let mut a = [0i32; 3];
+    let mut b = [0i32; 3];
+    for k in 0..3 {
+        let e = t.edge_at(k, bx0, by0);
+        let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
+        if e + ak.max(0) * w + bk.max(0) * h < 0 {
+            return;
+        }
+        if e + ak.min(0) * w + bk.min(0) * h < 0 {
+            q[k] = e as i32;
+            a[k] = t.a[k];
+            b[k] = t.b[k];
+        }
+    }
+    let lane_a = [0, 1, 2].map(|k| LANE_I * i32x8::splat(a[k]));
+    // 8×8 blocks in tile-local coordinates, aligned to the tile.
+    let lx0 = (bx0 - r.x0) & !7;
+    let ly0 = (by0 - r.y0) & !7;
+    let (lx1, ly1) = (bx1 - r.x0, by1 - r.y0);
+    let zmin = f32x8::splat(t.zmin);
+    let zmax = f32x8::splat(t.zmax);
+    let zc = f32x8::splat(t.z.c);
+    let zdx = f32x8::splat(t.z.dx);
+    let mut by = ly0;
+    while by <= ly1 {
+        let j0 = r.y0 + by - by0;
+        let row0 = by.max(by0 - r.y0);
+        let row1 = (by + 7).min(ly1);
+        let mut bx = lx0;
+        while bx <= lx1 {
+            let i0 = r.x0 + bx - bx0;
+            // Block classification from its corners.
+            let mut full = true;
+            let mut out = false;
+            let mut e_blk = [0i32; 3];
+            for k in 0..3 {
+                let e = q[k] + a[k] * i0 + b[k] * j0;
+                let lo = e + a[k].min(0) * 7 + b[k].min(0) * 7;
+                let hi = e + a[k].max(0) * 7 + b[k].max(0) * 7;
+                out |= hi < 0;
+                full &= lo >= 0;
+                e_blk[k] = e;
+            }
+            if !out {
+                // Lanes inside the triangle's box (the block may overhang it).
+                let px0 = r.x0 + bx;
+                let px = i32x8::splat(px0) + LANE_I;
+                let in_box = px.cmp_gt(i32x8::splat(bx0 - 1)) & px.cmp_lt(i32x8::splat(bx1 + 1));
+                let fx = f32x8::from_i32x8(px) - f32x8::splat(t.x_ref);
+                let zrow = zc + zdx * fx;
+                let g = (bx as usize) / LANES;
+                for row in row0..=row1 {
+                    let cov = if full {
+                        in_box
+                    } else {
+                        let dr = row - by;
+                        let e0 = i32x8::splat(e_blk[0] + b[0] * dr) + lane_a[0];
+                        let e1 = i32x8::splat(e_blk[1] + b[1] * dr) + lane_a[1];
+                        let e2 = i32x8::splat(e_blk[2] + b[2] * dr) + lane_a[2];
+                        // All three >= 0 exactly when their OR has no sign bit.
+                        (e0 | e1 | e2).cmp_gt(i32x8::splat(-1)) & in_box
+                    };
+                    if cov.none() {
+                        continue;
+                    }
+                    let py = r.y0 + row;
+                    let fy = py as f32 - t.y_ref;
+                    let z = (zrow + f32x8::splat(t.z.dy * fy)).max(zmin).min(zmax);
+                    f(row as usize * gpr + g, px0, py, cov, z);
+                }
+            }
+            bx += 8;
+        }
+        by += 8;
     }
 }
 

@@ -166,12 +166,17 @@ impl SetupVertex {
         SetupVertex { s, bary }
     }
 
-    /// A corner produced by the clipper.
+    /// A corner produced by the clipper. `originals` are the vertex phase's snapped corners of
+    /// the source triangle: an unchanged corner reuses them bit for bit, so a clipped triangle
+    /// and its unclipped neighbour snap their shared vertex identically.
     #[inline]
-    pub fn clipped(c: &ClipVertex, vp: &Viewport) -> SetupVertex {
-        SetupVertex {
-            s: vp.project(c.pos),
-            bary: c.bary,
+    pub fn clipped(c: &ClipVertex, originals: &[ScreenVertex; 3], vp: &Viewport) -> SetupVertex {
+        match c.original {
+            Some(i) => SetupVertex::original(originals[i as usize], i as usize),
+            None => SetupVertex {
+                s: vp.project64(c.pos),
+                bary: c.bary.as_vec3(),
+            },
         }
     }
 }

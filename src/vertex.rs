@@ -6,7 +6,7 @@
 //! one 16-byte load per corner), and the outcode (one byte, read first to classify).
 
 use crate::limits::{GUARD_BAND_MARGIN_PX, GUARD_BAND_PX, SUBPIXEL_ONE};
-use glam::{Mat4, Vec3, Vec4};
+use glam::{DVec4, Mat4, Vec3, Vec4};
 use rayon::prelude::*;
 
 /// The target's pixel grid and the guard band, as the vertex and setup stages need them.
@@ -87,9 +87,34 @@ impl Viewport {
         }
     }
 
+    /// Projection of a vertex made by the clipper (f64 in, same snapping rules).
+    #[inline]
+    pub fn project64(&self, c: DVec4) -> ScreenVertex {
+        let inv_w = 1.0 / c.w;
+        let lim = (GUARD_BAND_PX * SUBPIXEL_ONE) as f64;
+        let x = (c.x * inv_w * self.sx as f64 + self.ox as f64)
+            .round_ties_even()
+            .clamp(-lim, lim);
+        let y = (c.y * inv_w * self.sy as f64 + self.oy as f64)
+            .round_ties_even()
+            .clamp(-lim, lim);
+        ScreenVertex {
+            x: x as i32,
+            y: y as i32,
+            z: (c.z * inv_w * 0.5 + 0.5) as f32,
+            inv_w: inv_w as f32,
+        }
+    }
+
     /// The outcode of a clip-space vertex: which planes it is outside of.
     #[inline]
     pub fn outcode(&self, c: Vec4) -> u8 {
+        self.outcode64(c.as_dvec4())
+    }
+
+    /// [`Viewport::outcode`] of f64 clip coordinates (the clipper's own type).
+    #[inline]
+    pub fn outcode64(&self, c: DVec4) -> u8 {
         if !c.is_finite() {
             return OUT_NONFINITE;
         }
@@ -99,7 +124,7 @@ impl Viewport {
             .into_iter()
             .enumerate()
         {
-            if crate::clip::plane_distance(plane, c, self.gx, self.gy) < 0.0 {
+            if crate::clip::plane_distance(plane, c, self.gx as f64, self.gy as f64) < 0.0 {
                 code |= bit;
             }
         }
@@ -150,7 +175,17 @@ pub struct Vertices {
 /// Vertices per parallel batch: large enough to amortise scheduling, small enough to balance.
 const BATCH: usize = 4096;
 
+/// `clip = eye_rel_clip * (p - eye)` in f64, for positions whose f32 transform overflows.
+#[inline]
+pub fn transform64(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4) -> DVec4 {
+    eye_rel_clip.as_dmat4() * (p.as_dvec3() - eye.as_dvec3()).extend(1.0)
+}
+
 /// Transforms every position: `clip = eye_rel_clip * (p - eye)`.
+///
+/// A finite position whose f32 clip coordinates overflow keeps them (non-finite, which tells the
+/// clipper to redo it in f64 with [`transform64`]) and gets its outcode from the f64 result, so
+/// it is clipped rather than dropped.
 pub fn transform(
     positions: &[Vec3],
     eye: Vec3,
@@ -171,7 +206,10 @@ pub fn transform(
             for i in 0..p.len() {
                 let clip = *eye_rel_clip * (p[i] - eye).extend(1.0);
                 c[i] = clip;
-                let code = vp.outcode(clip);
+                let mut code = vp.outcode(clip);
+                if code == OUT_NONFINITE && p[i].is_finite() {
+                    code = vp.outcode64(transform64(p[i], eye, eye_rel_clip));
+                }
                 o[i] = code;
                 s[i] = if code == 0 {
                     vp.project(clip)

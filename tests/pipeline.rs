@@ -1,0 +1,218 @@
+//! Whole-pipeline properties: watertight shared edges (through clipping too), nearest fragment
+//! wins, and NaN/degenerate input never reaching the image.
+
+mod support;
+use tegula::glam::{Vec2, Vec3};
+use tegula::scene::SceneBuilder;
+use tegula::{Camera, Lights, Material, RenderOptions, Renderer, Scene};
+
+fn cam(eye: Vec3, target: Vec3, near: f32, far: f32) -> Camera {
+    Camera {
+        eye,
+        target,
+        up: Vec3::Y,
+        fov_y_deg: 60.0,
+        near,
+        far,
+    }
+}
+
+fn counts(scene: &Scene, c: &Camera, w: u32, h: u32, tile: u32) -> Vec<u32> {
+    let mut r = Renderer::new(RenderOptions {
+        tile_size: tile,
+        threads: 2,
+        ..RenderOptions::default()
+    })
+    .unwrap();
+    r.coverage_counts(scene, c, w, h).unwrap()
+}
+
+/// A fan of `n` triangles around `c` on a circle of radius `r` in the plane z = 0, with random
+/// angular steps (piglit's overdraw test, in world space).
+fn fan(c: Vec2, r: f32, n: usize, seed: u64) -> Scene {
+    let mut b = SceneBuilder::new();
+    let mut s = seed;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let centre = b.vertex(c.extend(0.0), Some(Vec3::Z), None);
+    let mut angles: Vec<f32> = (0..n).map(|_| rnd()).collect();
+    angles.sort_by(f32::total_cmp);
+    let rim: Vec<u32> = angles
+        .iter()
+        .map(|a| {
+            let a = a * std::f32::consts::TAU;
+            b.vertex(
+                (c + Vec2::new(a.cos(), a.sin()) * r).extend(0.0),
+                Some(Vec3::Z),
+                None,
+            )
+        })
+        .collect();
+    for i in 0..n {
+        b.triangle([centre, rim[i], rim[(i + 1) % n]], 0);
+    }
+    b.build(Lights::scene_spec()).unwrap()
+}
+
+#[test]
+fn fan_covering_the_screen_covers_every_pixel_exactly_once() {
+    let c = cam(Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO, 0.1, 10.0);
+    for (seed, r) in [(1, 3.0), (2, 50.0), (3, 5000.0)] {
+        // Radius 5000 at distance 2 reaches far beyond the guard band: clipped, never dropped.
+        let s = fan(Vec2::new(0.13, -0.07), r, 97, seed);
+        for tile in [16, 64] {
+            let k = counts(&s, &c, 173, 111, tile);
+            let bad: Vec<usize> = (0..k.len()).filter(|&i| k[i] != 1).collect();
+            assert!(
+                bad.is_empty(),
+                "radius {r} tile {tile}: {} pixels not covered once, e.g. {:?}",
+                bad.len(),
+                &bad[..bad.len().min(5)]
+            );
+        }
+    }
+}
+
+#[test]
+fn grid_crossing_the_near_plane_is_watertight() {
+    // A ground grid that runs under the camera (through the near plane) and far beyond the view.
+    let mut b = SceneBuilder::new();
+    let n = 24;
+    let size = 400.0;
+    let mut idx = vec![];
+    for j in 0..=n {
+        for i in 0..=n {
+            let p = Vec3::new(
+                (i as f32 / n as f32 - 0.5) * size,
+                0.0,
+                (j as f32 / n as f32 - 0.5) * size,
+            );
+            // Jitter interior vertices so edges are not axis aligned.
+            let jit = if i % n != 0 && j % n != 0 {
+                Vec3::new(
+                    ((i * 7 + j * 13) % 5) as f32 * 0.37,
+                    0.0,
+                    ((i * 11 + j * 3) % 7) as f32 * 0.29,
+                )
+            } else {
+                Vec3::ZERO
+            };
+            idx.push(b.vertex(p + jit, Some(Vec3::Y), None));
+        }
+    }
+    for j in 0..n {
+        for i in 0..n {
+            let a = idx[j * (n + 1) + i];
+            let bb = idx[j * (n + 1) + i + 1];
+            let c = idx[(j + 1) * (n + 1) + i + 1];
+            let d = idx[(j + 1) * (n + 1) + i];
+            if (i + j) % 2 == 0 {
+                b.triangle([a, bb, c], 0);
+                b.triangle([a, c, d], 0);
+            } else {
+                b.triangle([a, bb, d], 0);
+                b.triangle([bb, c, d], 0);
+            }
+        }
+    }
+    let s = b.build(Lights::scene_spec()).unwrap();
+    // Camera 0.5 above the ground looking slightly down: the ground crosses the near plane.
+    let c = cam(
+        Vec3::new(3.0, 0.5, 2.0),
+        Vec3::new(3.5, 0.2, -5.0),
+        0.05,
+        1000.0,
+    );
+    let (w, h) = (160, 120);
+    let k = counts(&s, &c, w, h, 32);
+    assert!(k.iter().all(|&v| v <= 1), "double hits");
+    // Below the horizon every pixel is ground. The horizon's row: the far end of the grid is at
+    // ~200 units, so rows a little below the middle are surely covered.
+    for y in (h as usize * 3 / 5)..h as usize {
+        for x in 0..w as usize {
+            assert_eq!(k[y * w as usize + x], 1, "hole at {x},{y}");
+        }
+    }
+    assert!(k[..w as usize].iter().all(|&v| v == 0), "sky is empty");
+}
+
+#[test]
+fn nearest_fragment_wins_whatever_the_order() {
+    let quad = |b: &mut SceneBuilder, z: f32, m: u32| {
+        let v: Vec<u32> = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .iter()
+            .map(|&(x, y)| b.vertex(Vec3::new(x, y, z), Some(Vec3::Z), None))
+            .collect();
+        b.triangle([v[0], v[1], v[2]], m);
+        b.triangle([v[0], v[2], v[3]], m);
+    };
+    for near_first in [true, false] {
+        let mut b = SceneBuilder::new();
+        let red = b.material(Material::diffuse("red", Vec3::X));
+        let green = b.material(Material::diffuse("green", Vec3::Y));
+        if near_first {
+            quad(&mut b, 0.5, red);
+            quad(&mut b, 0.0, green);
+        } else {
+            quad(&mut b, 0.0, green);
+            quad(&mut b, 0.5, red);
+        }
+        let s = b
+            .build(Lights {
+                ambient: Vec3::ONE,
+                directional: vec![],
+                points: vec![],
+            })
+            .unwrap();
+        let c = cam(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 0.1, 10.0);
+        let fb = support::render(&s, &c, 64, 64, 2, 16);
+        assert_eq!(
+            fb.pixel(32, 32),
+            [255, 0, 0, 255],
+            "near_first={near_first}"
+        );
+    }
+}
+
+#[test]
+fn nan_inf_and_degenerate_triangles_are_dropped() {
+    let mut b = SceneBuilder::new();
+    let p = |b: &mut SceneBuilder, x: f32, y: f32| b.vertex(Vec3::new(x, y, 0.0), None, None);
+    let (a, bb, c) = (
+        p(&mut b, -1.0, -1.0),
+        p(&mut b, 1.0, -1.0),
+        p(&mut b, 0.0, 1.0),
+    );
+    let nan = p(&mut b, f32::NAN, 0.0);
+    let inf = p(&mut b, 0.0, f32::INFINITY);
+    let huge = p(&mut b, 3.0e38, -3.0e38);
+    b.triangle([a, bb, nan], 0);
+    b.triangle([inf, bb, c], 0);
+    b.triangle([a, a, c], 0);
+    b.triangle([a, huge, c], 0);
+    let mut s = b.build(Lights::scene_spec()).unwrap();
+    s.triangles.push([0, 1, 99]); // out-of-range index
+    if let tegula::scene::Normals::PerTriangle(n) = &mut s.normals {
+        n.push(Vec3::Z);
+    }
+    let cam = cam(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 0.1, 10.0);
+    let mut r = Renderer::new(RenderOptions::default()).unwrap();
+    let mut fb = tegula::Framebuffer::new(64, 64, true).unwrap();
+    let st = r.render(&s, &cam, &mut fb).unwrap();
+    assert_eq!(st.front.input, 5);
+    assert_eq!(st.front.invalid, 1);
+    assert_eq!(st.front.nonfinite, 2);
+    assert_eq!(st.front.degenerate, 1);
+    // The huge triangle is clipped to the guard band and drawn.
+    assert!(fb
+        .depth
+        .as_ref()
+        .unwrap()
+        .iter()
+        .all(|d| d.is_finite() && (0.0..=1.0).contains(d)));
+    assert!(fb.color.iter().any(|p| p[0] > 0));
+}
