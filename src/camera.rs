@@ -85,6 +85,11 @@ impl Camera {
         if self.near.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return Err(invalid!("near plane {} must be > 0", self.near));
         }
+        if !(self.view().is_finite() && self.projection(1.0).is_finite()) {
+            return Err(invalid!(
+                "camera {self:?} gives a non-finite view or projection"
+            ));
+        }
         if self.far.partial_cmp(&self.near) != Some(std::cmp::Ordering::Greater)
             || (self.far - self.near) <= self.far * f32::EPSILON
         {
@@ -112,5 +117,162 @@ impl Camera {
         let mut rot = self.view();
         rot.w_axis = glam::Vec4::W;
         self.projection(aspect) * rot
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn good() -> Camera {
+        Camera {
+            eye: Vec3::new(0.0, 0.0, 5.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_y_deg: 45.0,
+            near: 0.1,
+            far: 100.0,
+        }
+    }
+
+    #[test]
+    fn degenerate_cameras_are_refused() {
+        assert!(good().validate().is_ok());
+        let cases: Vec<(&str, Camera)> = vec![
+            (
+                "fov 0",
+                Camera {
+                    fov_y_deg: 0.0,
+                    ..good()
+                },
+            ),
+            (
+                "fov 180",
+                Camera {
+                    fov_y_deg: 180.0,
+                    ..good()
+                },
+            ),
+            (
+                "fov 200",
+                Camera {
+                    fov_y_deg: 200.0,
+                    ..good()
+                },
+            ),
+            (
+                "fov -10",
+                Camera {
+                    fov_y_deg: -10.0,
+                    ..good()
+                },
+            ),
+            (
+                "fov tiny",
+                Camera {
+                    fov_y_deg: 1e-40,
+                    ..good()
+                },
+            ),
+            (
+                "near 0",
+                Camera {
+                    near: 0.0,
+                    ..good()
+                },
+            ),
+            (
+                "near < 0",
+                Camera {
+                    near: -1.0,
+                    ..good()
+                },
+            ),
+            (
+                "near = far",
+                Camera {
+                    near: 100.0,
+                    ..good()
+                },
+            ),
+            (
+                "near > far",
+                Camera {
+                    near: 200.0,
+                    ..good()
+                },
+            ),
+            (
+                "eye = target",
+                Camera {
+                    target: good().eye,
+                    ..good()
+                },
+            ),
+            (
+                "up along view",
+                Camera {
+                    up: Vec3::Z,
+                    ..good()
+                },
+            ),
+            (
+                "up zero",
+                Camera {
+                    up: Vec3::ZERO,
+                    ..good()
+                },
+            ),
+            (
+                "nan eye",
+                Camera {
+                    eye: Vec3::new(f32::NAN, 0.0, 0.0),
+                    ..good()
+                },
+            ),
+            (
+                "inf far",
+                Camera {
+                    far: f32::INFINITY,
+                    ..good()
+                },
+            ),
+            (
+                "overflowing view",
+                Camera {
+                    eye: Vec3::splat(3e38),
+                    target: Vec3::splat(-3e38),
+                    ..good()
+                },
+            ),
+        ];
+        for (what, c) in cases {
+            assert!(
+                matches!(c.validate(), Err(crate::Error::InvalidParameter(_))),
+                "{what}: {:?}",
+                c.validate()
+            );
+        }
+    }
+
+    #[test]
+    fn framing_follows_the_spec() {
+        let b = Bounds {
+            min: Vec3::ZERO,
+            max: Vec3::splat(2.0),
+        };
+        let c = Camera::frame(&b, None, None).unwrap();
+        let r = 3f32.sqrt();
+        assert!(
+            (c.eye - (Vec3::ONE + Vec3::new(0.0, 0.35, 1.0).normalize() * r * 2.4)).length() < 1e-5
+        );
+        assert_eq!(c.target, Vec3::ONE);
+        assert!((c.near - r * 0.05).abs() < 1e-6 && (c.far - r * 10.0).abs() < 1e-5);
+        // A single point cannot be framed.
+        let p = Bounds {
+            min: Vec3::ONE,
+            max: Vec3::ONE,
+        };
+        assert!(Camera::frame(&p, None, None).is_err());
     }
 }

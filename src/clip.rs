@@ -4,7 +4,8 @@
 //! Rules that keep meshes watertight across clipping (Giesen, "A trip through the graphics
 //! pipeline", part 5):
 //! * a vertex inside every plane leaves the clipper bit for bit unchanged;
-//! * an edge is always cut from its inside end, so cutting `AB` and `BA` gives the same point;
+//! * an edge is cut from the end nearer the plane (the inside end on a tie), a choice that
+//!   depends only on the edge and the plane, so cutting `AB` and `BA` gives the same point;
 //! * the planes are applied in one fixed order ([`CLIP_ORDER`]), to every polygon that needs any
 //!   clipping;
 //! * the inside test is the same expression as the vertex phase's outcode.
@@ -140,12 +141,22 @@ pub fn clip_triangle(tri: [DVec4; 3], vp: &Viewport, out: &mut Polygon) -> bool 
                 dst.verts[dst.len] = vi;
                 dst.len += 1;
             }
-            if in_i != in_j {
-                // Always from the inside end, so AB and BA give the same point.
-                let (p, q, dp, dq) = if in_i {
+            // A cut at an inside end lying exactly on the plane would repeat that vertex.
+            let on_plane = if in_i { di == 0.0 } else { dj == 0.0 };
+            if in_i != in_j && !on_plane {
+                // From the end nearer the plane (the inside one on a tie): the parameter is then
+                // at most 1/2, so the cut keeps the precision of the near end even when the far
+                // end is 10^38 times bigger, and the choice depends only on the edge and the
+                // plane, so AB and BA give the same point.
+                let (inside, outside, d_in, d_out) = if in_i {
                     (vi, vj, di, dj)
                 } else {
                     (vj, vi, dj, di)
+                };
+                let (p, q, dp, dq) = if d_in <= -d_out {
+                    (inside, outside, d_in, d_out)
+                } else {
+                    (outside, inside, d_out, d_in)
                 };
                 let t = dp / (dp - dq);
                 let mut pos = p.pos + (q.pos - p.pos) * t;

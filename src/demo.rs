@@ -99,9 +99,10 @@ pub fn add_ground(b: &mut SceneBuilder, c: Vec3, half: f32, repeat: f32, mat: u3
     b.triangle([ids[0], ids[2], ids[3]], mat);
 }
 
-/// A two-tone checkerboard texture (sRGB bytes).
+/// A two-tone checkerboard texture (sRGB bytes); `size` is clamped to 1..=4096.
 pub fn checker(size: u32, cells: u32, a: [u8; 3], b: [u8; 3]) -> Texture {
-    let cell = (size / cells).max(1);
+    let size = size.clamp(1, 4096);
+    let cell = (size / cells.max(1)).max(1);
     let texels = (0..size * size)
         .map(|i| {
             let (x, y) = (i % size, i / size);

@@ -55,6 +55,7 @@ pub mod error;
 pub mod gbuffer;
 pub mod limits;
 pub mod obj;
+pub mod oracle;
 pub mod pipeline;
 pub mod raster;
 pub mod scene;

@@ -60,5 +60,9 @@ pub const MAX_TEXTURE_DIM: u32 = 16384;
 /// Most point lights in one scene.
 pub const MAX_POINT_LIGHTS: usize = 1 << 20;
 
-/// Longest OBJ/MTL line accepted; longer lines are an error rather than an unbounded buffer.
-pub const MAX_LINE_BYTES: usize = 1 << 24;
+/// Largest OBJ file read (the whole file is read into memory; 4 GiB).
+pub const MAX_OBJ_BYTES: u64 = 4 << 30;
+/// Largest MTL file read.
+pub const MAX_MTL_BYTES: u64 = 256 << 20;
+/// Largest texture image file read.
+pub const MAX_IMAGE_FILE_BYTES: u64 = 1 << 30;

@@ -64,7 +64,7 @@ pub struct Loaded {
 /// Loads an OBJ file (and, with [`LoadOptions::materials`], its MTL files and textures).
 pub fn load_obj(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<Loaded> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|e| Error::Io {
+    let bytes = read_regular_file(path, limits::MAX_OBJ_BYTES).map_err(|e| Error::Io {
         path: path.to_path_buf(),
         source: e,
     })?;
@@ -416,7 +416,7 @@ impl<'a> ObjParser<'a> {
 
     fn load_mtllib(&mut self, ln: usize, file: &[u8]) {
         let path = self.base.join(native_path(file));
-        match std::fs::read(&path) {
+        match read_regular_file(&path, limits::MAX_MTL_BYTES) {
             Ok(bytes) => match decode_text(&bytes, &path) {
                 Ok(text) => {
                     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -631,17 +631,43 @@ fn map_file(line: &[u8], kw_len: usize) -> Option<Vec<u8>> {
     (i < toks.len()).then(|| toks[i..].join(&b' '))
 }
 
+/// Reads a file that must be a regular file of at most `max` bytes: a name in a hostile OBJ or
+/// MTL may point at `/dev/zero`, a FIFO or a huge file, and must not hang or exhaust memory.
+pub fn read_regular_file(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error as IoError, ErrorKind, Read};
+    let f = std::fs::File::open(path)?;
+    let meta = f.metadata()?;
+    if !meta.is_file() {
+        return Err(IoError::new(ErrorKind::InvalidInput, "not a regular file"));
+    }
+    if meta.len() > max {
+        return Err(IoError::new(
+            ErrorKind::InvalidInput,
+            format!("{} bytes exceed the limit of {max}", meta.len()),
+        ));
+    }
+    let mut buf = Vec::with_capacity(meta.len() as usize);
+    f.take(max + 1).read_to_end(&mut buf)?;
+    if buf.len() as u64 > max {
+        return Err(IoError::new(
+            ErrorKind::InvalidInput,
+            "file grew past the limit",
+        ));
+    }
+    Ok(buf)
+}
+
 /// Decodes an image file into a texture, refusing images beyond [`limits::MAX_TEXTURE_DIM`].
 pub fn load_texture(path: &Path) -> Result<Texture> {
     let img_err = |m: String| Error::Image {
         path: path.to_path_buf(),
         message: m,
     };
-    let mut reader = image::ImageReader::open(path)
-        .map_err(|e| Error::Io {
-            path: path.to_path_buf(),
-            source: e,
-        })?
+    let bytes = read_regular_file(path, limits::MAX_IMAGE_FILE_BYTES).map_err(|e| Error::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| Error::Io {
             path: path.to_path_buf(),

@@ -396,6 +396,17 @@ fn validate_cheap(scene: &Scene) -> Result<()> {
     {
         return Err(invalid!("a triangle's material id is out of range"));
     }
+    for t in &scene.textures {
+        if t.width == 0 || t.height == 0 || t.texels.len() != t.width as usize * t.height as usize {
+            return Err(invalid!(
+                "texture {} has {} texels for {}x{}",
+                t.name,
+                t.texels.len(),
+                t.width,
+                t.height
+            ));
+        }
+    }
     for m in &scene.materials {
         for t in [m.diffuse_map, m.alpha_map].into_iter().flatten() {
             if t as usize >= scene.textures.len() {

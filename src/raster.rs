@@ -49,8 +49,9 @@ impl AlphaTest for NoAlphaTest {
 }
 
 impl TileRaster {
-    /// Buffers for tiles of `size` pixels (a multiple of 8).
+    /// Buffers for tiles of `size` pixels (rounded up to a multiple of 8).
     pub fn new(size: usize) -> TileRaster {
+        let size = size.max(1).next_multiple_of(LANES);
         let groups = size * size / LANES;
         TileRaster {
             size,
@@ -84,6 +85,9 @@ impl TileRaster {
 
     /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
     pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
+        if r.w as usize > self.size || r.h as usize > self.size {
+            return; // a rectangle of another grid: nothing of it is ours
+        }
         let alpha_tested = t.flags & FLAG_ALPHA_TEST != 0;
         let id_v = i32x8::splat(id as i32);
         let gpr = self.size / LANES;
@@ -114,6 +118,10 @@ impl TileRaster {
 /// Adds 1 to `counts[y * size + x]` for every tile-local pixel the triangle covers (no depth
 /// test): the additive-blending overdraw count of the conformance tests.
 pub fn count_coverage(r: &TileRect, t: &TriSetup, size: usize, counts: &mut [u32]) {
+    if size % LANES != 0 || r.w as usize > size || r.h as usize > size || counts.len() < size * size
+    {
+        return;
+    }
     walk(r, t, size / LANES, |slot, _, _, cov, _| {
         let base = slot * LANES;
         for (l, &c) in cov.to_array().iter().enumerate() {
