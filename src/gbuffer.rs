@@ -99,7 +99,8 @@ impl GBuffer {
         }
     }
 
-    fn reserve(&mut self, layout: GBufferLayout) {
+    /// Sizes the channels for a layout (no-op when they already fit).
+    pub fn prepare(&mut self, layout: GBufferLayout) {
         let n = self.size * self.size;
         let grow = |v: &mut Vec<f32>, on: bool| {
             if on && v.len() != n {
@@ -126,7 +127,7 @@ impl GBuffer {
         chunks: &[ChunkBins],
         scene: &Scene,
     ) {
-        self.reserve(layout);
+        self.prepare(layout);
         let s = self.size;
         let local_mask = (1u32 << CHUNK_LOCAL_BITS) - 1;
         for y in 0..rect.h as usize {
@@ -135,42 +136,48 @@ impl GBuffer {
                 if id == NO_TRIANGLE {
                     continue;
                 }
-                let i = y * s + x;
                 let chunk = &chunks[(id >> CHUNK_LOCAL_BITS) as usize];
                 let attr = &chunk.attrs[(id & local_mask) as usize];
-                let (px, py) = (rect.x0 + x as i32, rect.y0 + y as i32);
-                let (b, w) = attr.weights(px, py);
-                let src = attr.src as usize;
-                let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
-                let n = match &scene.normals {
-                    Normals::PerVertex(nv) => {
-                        (nv[i0] * b.x + nv[i1] * b.y + nv[i2] * b.z).normalize_or_zero()
-                    }
-                    Normals::PerTriangle(nf) => nf[src].normalize_or_zero(),
-                };
-                self.normal[0][i] = n.x;
-                self.normal[1][i] = n.y;
-                self.normal[2][i] = n.z;
-                let m = scene.material_of(src) as usize;
-                if layout.material {
-                    self.material[i] = m as u16;
-                }
-                if layout.view_depth {
-                    self.view_depth[i] = w;
-                }
-                if layout.albedo {
-                    let mat = &scene.materials[m];
-                    let mut a = mat.diffuse;
-                    if let (Some(t), Some(tc)) = (mat.diffuse_map, scene.texcoords.as_ref()) {
-                        let uv: Vec2 = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
-                        let texel = sample_bilinear(&scene.textures[t as usize], uv);
-                        a *= Vec3::new(texel.x, texel.y, texel.z);
-                    }
-                    self.albedo[0][i] = a.x;
-                    self.albedo[1][i] = a.y;
-                    self.albedo[2][i] = a.z;
-                }
+                let (b, w) = attr.weights(rect.x0 + x as i32, rect.y0 + y as i32);
+                self.write(y * s + x, scene, attr.src as usize, b, w);
             }
+        }
+    }
+
+    /// Writes pixel `i` from the source triangle `src`, the perspective-correct weights `b` of
+    /// its corners and the view depth `w`: the one place where attributes become channels, for
+    /// the rasterizer and the ray caster alike. Call [`GBuffer::prepare`] first.
+    #[inline]
+    pub fn write(&mut self, i: usize, scene: &Scene, src: usize, b: Vec3, w: f32) {
+        let layout = self.layout;
+        let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
+        let n = match &scene.normals {
+            Normals::PerVertex(nv) => {
+                (nv[i0] * b.x + nv[i1] * b.y + nv[i2] * b.z).normalize_or_zero()
+            }
+            Normals::PerTriangle(nf) => nf[src].normalize_or_zero(),
+        };
+        self.normal[0][i] = n.x;
+        self.normal[1][i] = n.y;
+        self.normal[2][i] = n.z;
+        let m = scene.material_of(src) as usize;
+        if layout.material {
+            self.material[i] = m as u16;
+        }
+        if layout.view_depth {
+            self.view_depth[i] = w;
+        }
+        if layout.albedo {
+            let mat = &scene.materials[m];
+            let mut a = mat.diffuse;
+            if let (Some(t), Some(tc)) = (mat.diffuse_map, scene.texcoords.as_ref()) {
+                let uv: Vec2 = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
+                let texel = sample_bilinear(&scene.textures[t as usize], uv);
+                a *= Vec3::new(texel.x, texel.y, texel.z);
+            }
+            self.albedo[0][i] = a.x;
+            self.albedo[1][i] = a.y;
+            self.albedo[2][i] = a.z;
         }
     }
 }

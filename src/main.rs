@@ -25,6 +25,21 @@ enum Cmd {
     Render(RenderArgs),
     /// Render the SCENE_SPEC.md peer benchmark scene repeatedly and time it.
     Bench(BenchArgs),
+    /// Compare two renders (PREFIX.png + PREFIX.depth.f32): coverage mismatches split into
+    /// partial (PREFIX.partial.png of either) and unexplained, depth error, colour PSNR. Exits 1
+    /// when a mismatch is unexplained.
+    Compare(CompareArgs),
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    /// First render's prefix.
+    a: PathBuf,
+    /// Second render's prefix.
+    b: PathBuf,
+    /// Coverage mismatches outside partial pixels that are still accepted.
+    #[arg(long, default_value_t = 0)]
+    allow: usize,
 }
 
 #[derive(Args)]
@@ -50,6 +65,40 @@ struct Common {
     /// Drop back faces (clockwise on screen).
     #[arg(long)]
     cull_back_faces: bool,
+    /// Rasterize, or cast one primary ray per pixel (the accuracy reference).
+    #[arg(long, value_enum, default_value_t = Method::Raster)]
+    method: Method,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Method {
+    Raster,
+    Raytrace,
+}
+
+/// One way to draw frames: the rasterizer, or the ray caster with its BVH built once.
+struct Drawer {
+    r: Renderer,
+    bvh: Option<tegula::Bvh>,
+}
+
+impl Drawer {
+    fn new(c: &Common, encoding: Encoding, scene: &tegula::Scene) -> tegula::Result<Drawer> {
+        let r = Renderer::new(options(c, encoding))?;
+        let bvh = (c.method == Method::Raytrace).then(|| tegula::Bvh::build(scene));
+        Ok(Drawer { r, bvh })
+    }
+    fn draw(
+        &mut self,
+        s: &tegula::Scene,
+        cam: &Camera,
+        fb: &mut Framebuffer,
+    ) -> tegula::Result<tegula::FrameStats> {
+        match &self.bvh {
+            Some(b) => self.r.raytrace(s, b, cam, fb),
+            None => self.r.render(s, cam, fb),
+        }
+    }
 }
 
 #[derive(Args)]
@@ -88,6 +137,10 @@ struct BenchArgs {
     /// Write PREFIX.png and PREFIX.depth.f32 of the last frame.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// With --out, also write PREFIX.partial.png: pixels whose coverage depends on sub-pixel
+    /// rounding (for `tegula compare`).
+    #[arg(long)]
+    partial_mask: bool,
     #[command(flatten)]
     common: Common,
 }
@@ -109,6 +162,7 @@ fn main() -> ExitCode {
     let r = match cli.cmd {
         Cmd::Render(a) => render(a),
         Cmd::Bench(a) => bench(a),
+        Cmd::Compare(a) => compare(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -174,10 +228,10 @@ fn render(a: RenderArgs) -> tegula::Result<()> {
     } else {
         Encoding::Srgb
     };
-    let mut r = Renderer::new(options(&a.common, enc))?;
+    let mut r = Drawer::new(&a.common, enc, &scene)?;
     let mut fb = Framebuffer::new(a.common.width, a.common.height, a.depth_out.is_some())?;
     let t = Instant::now();
-    let stats = r.render(&scene, &camera, &mut fb)?;
+    let stats = r.draw(&scene, &camera, &mut fb)?;
     let ms = t.elapsed().as_secs_f64() * 1e3;
     fb.save_png(&a.output)?;
     if let Some(d) = &a.depth_out {
@@ -189,9 +243,66 @@ fn render(a: RenderArgs) -> tegula::Result<()> {
         stats.front.setup,
         fb.width,
         fb.height,
-        r.threads(),
+        r.r.threads(),
         a.output.display()
     );
+    Ok(())
+}
+
+/// One sub-pixel: snapping moves a vertex by at most half of one, floating point by far less.
+const PARTIAL_TOLERANCE_PX: f64 = 1.0 / 256.0;
+
+fn with_suffix(p: &std::path::Path, suffix: &str) -> PathBuf {
+    let mut s = p.as_os_str().to_os_string();
+    s.push(suffix);
+    PathBuf::from(s)
+}
+
+fn compare(a: CompareArgs) -> tegula::Result<()> {
+    let load = |p: &PathBuf| {
+        Framebuffer::load(with_suffix(p, ".png"), Some(&with_suffix(p, ".depth.f32")))
+    };
+    let (fa, fb) = (load(&a.a)?, load(&a.b)?);
+    let mut mask: Option<Vec<bool>> = None;
+    for p in [&a.a, &a.b] {
+        let mp = with_suffix(p, ".partial.png");
+        if mp.is_file() {
+            let (w, h, m) = tegula::target::load_mask(&mp)?;
+            if (w, h) != (fa.width, fa.height) {
+                return Err(tegula::Error::InvalidParameter(format!(
+                    "{}: mask size {w}x{h}",
+                    mp.display()
+                )));
+            }
+            mask = Some(match mask {
+                None => m,
+                Some(old) => old.iter().zip(&m).map(|(x, y)| *x || *y).collect(),
+            });
+        }
+    }
+    let c = tegula::compare::compare(&fa, &fb, mask.as_deref())?;
+    eprintln!(
+        "tegula compare: {} px, covered {}/{}, coverage mismatches: {} partial, {} unexplained{}; depth error max {:.3e} mean {:.3e} (all pixels: max {:.3e}); colour: {} non-partial px differ (max {}), PSNR {:.2} dB",
+        c.pixels,
+        c.covered.0,
+        c.covered.1,
+        c.partial_mismatches,
+        c.unexplained_mismatches,
+        if mask.is_none() { " (no partial mask found)" } else { "" },
+        c.max_depth_error,
+        c.mean_depth_error,
+        c.max_depth_error_all,
+        c.colour_mismatches,
+        c.max_colour_error,
+        c.psnr_db
+    );
+    println!("{}", c.to_json());
+    if c.unexplained_mismatches > a.allow {
+        return Err(tegula::Error::InvalidParameter(format!(
+            "{} unexplained coverage mismatches",
+            c.unexplained_mismatches
+        )));
+    }
     Ok(())
 }
 
@@ -204,26 +315,28 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
     }
     let scene = load(&a.model, &LoadOptions::scene_spec())?;
     let camera = framed(&scene, &a.common)?;
-    let mut r = Renderer::new(options(&a.common, Encoding::Linear))?;
+    let mut r = Drawer::new(&a.common, Encoding::Linear, &scene)?;
     let mut fb = Framebuffer::new(a.common.width, a.common.height, true)?;
     for _ in 0..a.warmup {
-        r.render(&scene, &camera, &mut fb)?;
+        r.draw(&scene, &camera, &mut fb)?;
     }
     let mut times = Vec::with_capacity(a.frames);
     let mut stats = Vec::with_capacity(a.frames);
     for _ in 0..a.frames {
         let t = Instant::now();
-        let s = r.render(&scene, &camera, &mut fb)?;
+        let s = r.draw(&scene, &camera, &mut fb)?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
         stats.push(s);
     }
     if let Some(p) = &a.out {
-        let mut png = p.clone().into_os_string();
-        png.push(".png");
-        let mut depth = p.clone().into_os_string();
-        depth.push(".depth.f32");
-        fb.save_png(PathBuf::from(png))?;
-        fb.save_depth(PathBuf::from(depth))?;
+        fb.save_png(with_suffix(p, ".png"))?;
+        fb.save_depth(with_suffix(p, ".depth.f32"))?;
+        if a.partial_mask {
+            let mut rr = Renderer::new(options(&a.common, Encoding::Linear))?;
+            let mask =
+                rr.partial_mask(&scene, &camera, fb.width, fb.height, PARTIAL_TOLERANCE_PX)?;
+            tegula::target::save_mask(with_suffix(p, ".partial.png"), fb.width, fb.height, &mask)?;
+        }
     }
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
@@ -245,17 +358,22 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         a.model.display(),
         fb.width,
         fb.height,
-        r.threads(),
+        r.r.threads(),
         a.common.tile,
         a.frames
     );
+    let renderer = if r.bvh.is_some() {
+        "tegula-raytrace"
+    } else {
+        "tegula"
+    };
     println!(
-        "{{\"renderer\":\"tegula\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4}}}",
+        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4}}}",
         fb.width,
         fb.height,
         a.frames,
         tris as f64 / med / 1e3,
-        r.threads(),
+        r.r.threads(),
         a.common.tile,
         stage(&|s| s.vertex_time),
         stage(&|s| s.front_time),

@@ -8,13 +8,14 @@
 //! Output never depends on the thread count or the tile size: every per-pixel value is a function
 //! of the pixel's position and the triangles binned to it, visited in submission order.
 
-use crate::binning::{ChunkBins, FrontStats, TileGrid};
+use crate::binning::{ChunkBins, FrontStats, TileGrid, TileRect};
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
 use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::limits::{self, CHUNK_LOCAL_BITS};
-use crate::raster::{count_coverage, AlphaTest, TileRaster};
+use crate::raster::{count_coverage, mark_partial, AlphaTest, TileRaster};
+use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST};
 use crate::shade::{shade_tile, FrameLights, ShadeParams};
@@ -237,6 +238,71 @@ impl Renderer {
         r
     }
 
+    /// Renders with the reference ray caster instead of the rasterizer: one primary ray per
+    /// pixel centre against `bvh` (built by [`Bvh::build`] for this scene), then the same
+    /// g-buffer, deferred shading and resolve as [`Renderer::render_into`].
+    pub fn raytrace_into(
+        &mut self,
+        scene: &Scene,
+        bvh: &Bvh,
+        camera: &Camera,
+        mut target: Target<'_>,
+    ) -> Result<FrameStats> {
+        let (w, h) = (target.width, target.height);
+        crate::target::validate_size(w, h)?;
+        camera.validate()?;
+        validate_cheap(scene)?;
+        if bvh.triangle_count() != scene.triangles.len() {
+            return Err(invalid!(
+                "the BVH was built for {} triangles, the scene has {}",
+                bvh.triangle_count(),
+                scene.triangles.len()
+            ));
+        }
+        let layout = GBufferLayout::for_scene(scene);
+        let grid = TileGrid::new(w, h, self.opts.tile_size);
+        let opts = self.opts.clone();
+        let pool = std::sync::Arc::clone(&self.pool);
+        pool.install(|| {
+            let t0 = Instant::now();
+            self.lights.prepare(scene, camera, &grid);
+            let rays = RayFrame::new(camera, w, h);
+            let lights = &self.lights;
+            let params = ShadeParams {
+                scene,
+                encoding: opts.encoding,
+                background: opts.background,
+            };
+            let tiles = split_target(&mut target, &grid);
+            let size = grid.tile as usize;
+            tiles.into_par_iter().for_each_init(
+                || TileWorker::new(size),
+                |wk, mut tt| {
+                    let rect = grid.rect(tt.index);
+                    raycast_tile(wk, &rect, scene, bvh, &rays, layout);
+                    shade_and_resolve(wk, &mut tt, &grid, &params, lights);
+                },
+            );
+            Ok(FrameStats {
+                tiles: grid.count(),
+                gbuffer_bytes_per_pixel: layout.bytes_per_pixel(),
+                tile_time: t0.elapsed(),
+                ..FrameStats::default()
+            })
+        })
+    }
+
+    /// [`Renderer::raytrace_into`] an owned framebuffer.
+    pub fn raytrace(
+        &mut self,
+        scene: &Scene,
+        bvh: &Bvh,
+        camera: &Camera,
+        fb: &mut Framebuffer,
+    ) -> Result<FrameStats> {
+        self.raytrace_into(scene, bvh, camera, fb.target())
+    }
+
     /// How many triangles cover each pixel's sample, with no depth test: the overdraw count of
     /// the conformance tests (dEQP fill rules, piglit overdraw), through the real vertex,
     /// clipping, set-up, binning and scan-conversion stages. Row-major, `width * height`.
@@ -277,6 +343,66 @@ impl Renderer {
             Ok(out)
         });
         r
+    }
+
+    /// The pixels whose result depends on rounding: the sample lies within `tol_px` pixels of
+    /// an edge of a triangle that is visible there or in front of the visible surface, or two
+    /// surfaces there are closer in depth than its precision (see
+    /// [`raster::mark_partial`](crate::raster::mark_partial)). A mismatch against an exact
+    /// renderer anywhere else is an error. Row-major, `width * height`.
+    pub fn partial_mask(
+        &mut self,
+        scene: &Scene,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        tol_px: f64,
+    ) -> Result<Vec<bool>> {
+        let pool = std::sync::Arc::clone(&self.pool);
+        pool.install(|| {
+            let (grid, n_chunks, _) = self.front(scene, camera, width, height)?;
+            let chunks = &self.chunks[..n_chunks];
+            let size = grid.tile as usize;
+            let alpha = SceneAlpha { chunks, scene };
+            let tiles: Vec<Vec<bool>> = (0..grid.count())
+                .into_par_iter()
+                .map(|tile| {
+                    let rect = grid.rect(tile);
+                    let mut raster = TileRaster::new(size);
+                    for (ci, chunk) in chunks.iter().enumerate() {
+                        let base = (ci as u32) << CHUNK_LOCAL_BITS;
+                        for &l in chunk.bin(tile) {
+                            raster.draw(&rect, &chunk.tris[l as usize], base | l, &alpha);
+                        }
+                    }
+                    let mut mask = vec![false; size * size];
+                    for (ci, chunk) in chunks.iter().enumerate() {
+                        let base = (ci as u32) << CHUNK_LOCAL_BITS;
+                        for &l in chunk.bin(tile) {
+                            mark_partial(
+                                &rect,
+                                &chunk.tris[l as usize],
+                                base | l,
+                                &raster,
+                                tol_px * 256.0,
+                                &mut mask,
+                            );
+                        }
+                    }
+                    mask
+                })
+                .collect();
+            let mut out = vec![false; width as usize * height as usize];
+            for (tile, m) in tiles.iter().enumerate() {
+                let r = grid.rect(tile);
+                for y in 0..r.h as usize {
+                    let row = (r.y0 as usize + y) * width as usize + r.x0 as usize;
+                    out[row..row + r.w as usize]
+                        .copy_from_slice(&m[y * size..y * size + r.w as usize]);
+                }
+            }
+            Ok(out)
+        })
     }
 
     /// Vertex phase and front end (clip, set-up, binning) into `self.chunks`.
@@ -531,6 +657,19 @@ fn run_tile(
         }
     }
     wk.gbuf.fill(layout, &rect, &wk.raster, chunks, scene);
+    shade_and_resolve(wk, &mut tt, grid, params, lights);
+}
+
+/// Deferred shading of a tile whose raster buffers and g-buffer are filled, then resolve.
+fn shade_and_resolve(
+    wk: &mut TileWorker,
+    tt: &mut TileTarget<'_>,
+    grid: &TileGrid,
+    params: &ShadeParams<'_>,
+    lights: &FrameLights,
+) {
+    let tile = tt.index;
+    let rect = grid.rect(tile);
     let size = grid.tile as usize;
     shade_tile(
         params,
@@ -551,6 +690,85 @@ fn run_tile(
             for (x, d) in row.iter_mut().enumerate() {
                 *d = wk.raster.depth_at(x, y);
             }
+        }
+    }
+}
+
+/// Primary rays of one tile into its raster buffers and g-buffer.
+fn raycast_tile(
+    wk: &mut TileWorker,
+    rect: &TileRect,
+    scene: &Scene,
+    bvh: &Bvh,
+    rays: &RayFrame,
+    layout: GBufferLayout,
+) {
+    wk.raster.clear();
+    wk.gbuf.prepare(layout);
+    let size = wk.raster.size();
+    for y in 0..rect.h as usize {
+        for x in 0..rect.w as usize {
+            let (px, py) = (rect.x0 as f64 + x as f64, rect.y0 as f64 + y as f64);
+            let dir = rays.dir0 + rays.dx * px + rays.dy * py;
+            // The ray is scaled so that t is the view depth: hits between near and far count.
+            if let Some(h) = bvh.intersect(scene, rays.eye, dir, rays.near, rays.far) {
+                let z_ndc = -rays.p22 + rays.p32 / h.t;
+                let depth = ((z_ndc * 0.5 + 0.5) as f32).clamp(0.0, 1.0);
+                wk.raster.set(x, y, depth, h.src);
+                wk.gbuf.write(
+                    y * size + x,
+                    scene,
+                    h.src as usize,
+                    h.bary.as_vec3(),
+                    h.t as f32,
+                );
+            }
+        }
+    }
+}
+
+/// The camera in f64, as the ray caster needs it.
+struct RayFrame {
+    eye: glam::DVec3,
+    dir0: glam::DVec3,
+    dx: glam::DVec3,
+    dy: glam::DVec3,
+    near: f64,
+    far: f64,
+    p22: f64,
+    p32: f64,
+}
+
+impl RayFrame {
+    fn new(camera: &Camera, w: u32, h: u32) -> RayFrame {
+        use glam::{DMat4, DVec3};
+        let (eye, target, up) = (
+            camera.eye.as_dvec3(),
+            camera.target.as_dvec3(),
+            camera.up.as_dvec3(),
+        );
+        let view = DMat4::look_at_rh(eye, target, up);
+        let rot_t = glam::DMat3::from_mat4(view).transpose();
+        let f = 1.0 / ((camera.fov_y_deg as f64).to_radians() * 0.5).tan();
+        let aspect = w as f64 / h as f64;
+        let (p00, p11) = (f / aspect, f);
+        let (n, fa) = (camera.near as f64, camera.far as f64);
+        // Pixel centre (px + 0.5, py + 0.5) -> ndc -> view ray (x / P00, y / P11, -1).
+        let ray = |px: f64, py: f64| {
+            let nx = (px + 0.5) * 2.0 / w as f64 - 1.0;
+            let ny = 1.0 - (py + 0.5) * 2.0 / h as f64;
+            rot_t * DVec3::new(nx / p00, ny / p11, -1.0)
+        };
+        let dir0 = ray(0.0, 0.0);
+        RayFrame {
+            eye,
+            dir0,
+            dx: ray(1.0, 0.0) - dir0,
+            dy: ray(0.0, 1.0) - dir0,
+            near: n,
+            far: fa,
+            p22: (fa + n) / (n - fa),
+            p32: 2.0 * fa * n / (n - fa),
         }
     }
 }

@@ -83,6 +83,15 @@ impl TileRaster {
         self.vis[(y * self.size + x) / LANES].as_array_ref()[x % LANES] as u32
     }
 
+    /// Sets one tile-local pixel's depth and visibility id (for producers other than the
+    /// rasterizer, such as the ray caster).
+    #[inline]
+    pub fn set(&mut self, x: usize, y: usize, depth: f32, id: u32) {
+        let i = y * self.size + x;
+        self.depth[i / LANES].as_array_mut()[i % LANES] = depth;
+        self.vis[i / LANES].as_array_mut()[i % LANES] = id as i32;
+    }
+
     /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
     pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
         if r.w as usize > self.size || r.h as usize > self.size {
@@ -128,6 +137,64 @@ pub fn count_coverage(r: &TileRect, t: &TriSetup, size: usize, counts: &mut [u32
             counts[base + l] += (c != 0) as u32;
         }
     });
+}
+
+/// Marks the tile-local pixels where triangle `t` (visibility id `id`) makes the result depend
+/// on rounding, after the tile was rasterized into `raster`:
+/// * its sample lies within `tol` sub-pixels of an edge of `t` (inside `t`, or outside by at
+///   most `tol`) and `t` is not hidden behind the tile's final depth: dEQP's *partial* pixels,
+///   whose coverage snapping may change;
+/// * `t` covers the sample but lost the depth test to a surface less than the depth precision
+///   away (32 ulp plus the plane's change over 8/256 px): a depth tie, which another exact
+///   renderer may break the other way.
+pub fn mark_partial(
+    r: &TileRect,
+    t: &TriSetup,
+    id: u32,
+    raster: &TileRaster,
+    tol: f64,
+    mask: &mut [bool],
+) {
+    let size = raster.size();
+    if r.w as usize > size || r.h as usize > size || mask.len() < size * size {
+        return;
+    }
+    let x0 = (t.bbox[0] - 1).max(r.x0);
+    let y0 = (t.bbox[1] - 1).max(r.y0);
+    let x1 = (t.bbox[2] + 1).min(r.x0 + r.w - 1);
+    let y1 = (t.bbox[3] + 1).min(r.y0 + r.h - 1);
+    // Exact edge values are sub-pixel distances times the edge length |(a, b)| in sub-pixels.
+    let scale = [0, 1, 2].map(|k| {
+        let len = ((t.a[k] as f64).powi(2) + (t.b[k] as f64).powi(2)).sqrt();
+        if len > 0.0 {
+            1.0 / len
+        } else {
+            0.0
+        }
+    });
+    let slope = (t.z.dx.abs() + t.z.dy.abs()) * 8.0 / 256.0;
+    for py in y0..=y1 {
+        for px in x0..=x1 {
+            let d = [0, 1, 2].map(|k| t.edge_exact(k, px, py) as f64 * scale[k]);
+            if d.iter().any(|&v| v < -tol) {
+                continue;
+            }
+            let (lx, ly) = ((px - r.x0) as usize, (py - r.y0) as usize);
+            let (vis, final_z) = (raster.vis_at(lx, ly), raster.depth_at(lx, ly));
+            let z = t.depth_at(px, py);
+            let eps = 32.0 * (final_z.next_up() - final_z) + slope;
+            let near_edge = d.iter().any(|&v| v.abs() <= tol);
+            let hit = if near_edge {
+                vis == NO_TRIANGLE || z <= final_z + eps
+            } else {
+                // Inside by more than the tolerance: a tie with the winner?
+                vis != id && vis != NO_TRIANGLE && (z - final_z).abs() <= eps
+            };
+            if hit {
+                mask[ly * size + lx] = true;
+            }
+        }
+    }
 }
 
 /// Visits every 8-pixel row group of the triangle's box within the tile that has coverage:

@@ -20,7 +20,7 @@
 //! `E(P) = (b.x − a.x)(P.y − a.y) − (b.y − a.y)(P.x − a.x)`. Samples step by whole pixels, i.e.
 //! by multiples of 256, so `E + bias >= 0` ⇔ `⌊(K + bias) / 256⌋ + a·px + b·py >= 0` with
 //! integer per-pixel steps `a = −Δy`, `b = Δx`: the rasterizer only ever needs the integer
-//! `q0 = ⌊(K + bias)/256⌋` and the steps (see [`TriSetup::edge_at`]).
+//! `⌊(K + bias)/256⌋` (an arithmetic shift) and the steps (see [`TriSetup::edge_at`]).
 
 use crate::clip::ClipVertex;
 use crate::limits::SUBPIXEL_ONE;
@@ -54,8 +54,8 @@ pub struct TriSetup {
     pub a: [i32; 3],
     /// Edge steps per pixel in y (`Δx`).
     pub b: [i32; 3],
-    /// Edge values at pixel `(0, 0)`, floor-divided by 256, fill-rule bias included.
-    pub q0: [i64; 3],
+    /// Exact edge values `E + bias` at the sample of pixel `(0, 0)`, in sub-pixel² units.
+    pub k0: [i64; 3],
     /// Inclusive pixel bounds `[x0, y0, x1, y1]`, clipped to the target; never empty.
     pub bbox: [i32; 4],
     /// Window depth.
@@ -81,7 +81,17 @@ impl TriSetup {
     /// Edge `k`'s value at pixel `(px, py)` in per-pixel units; covered iff all three are >= 0.
     #[inline]
     pub fn edge_at(&self, k: usize, px: i32, py: i32) -> i64 {
-        self.q0[k] + self.a[k] as i64 * px as i64 + self.b[k] as i64 * py as i64
+        (self.k0[k] >> crate::limits::SUBPIXEL_BITS)
+            + self.a[k] as i64 * px as i64
+            + self.b[k] as i64 * py as i64
+    }
+
+    /// Edge `k`'s exact value `E + bias` at the sample of pixel `(px, py)`, in sub-pixel² units
+    /// (the signed distance from the edge in sub-pixels, times the edge's length in sub-pixels).
+    #[inline]
+    pub fn edge_exact(&self, k: usize, px: i32, py: i32) -> i64 {
+        self.k0[k]
+            + SUBPIXEL_ONE as i64 * (self.a[k] as i64 * px as i64 + self.b[k] as i64 * py as i64)
     }
 
     /// Whether pixel `(px, py)` is covered (the scalar reference of the SIMD rasterizer).
@@ -250,7 +260,7 @@ pub fn setup_triangle(
         let kconst = dx * (oy - a.y as i64) - dy * (ox - a.x as i64) + bias;
         t.a[k] = -dy as i32;
         t.b[k] = dx as i32;
-        t.q0[k] = kconst.div_euclid(one as i64);
+        t.k0[k] = kconst;
     }
 
     // Planes relative to vertex 0, in pixels from pixel-centre coordinates: pixel px's centre is

@@ -135,6 +135,87 @@ impl Framebuffer {
     }
 }
 
+impl Framebuffer {
+    /// Reads a render back: colour from a PNG, depth (optional) from raw little-endian f32.
+    pub fn load(png: impl AsRef<Path>, depth: Option<&Path>) -> Result<Framebuffer> {
+        let png = png.as_ref();
+        let bytes = crate::obj::read_regular_file(png, crate::limits::MAX_IMAGE_FILE_BYTES)
+            .map_err(|e| Error::Io {
+                path: png.to_path_buf(),
+                source: e,
+            })?;
+        let img = image::load_from_memory(&bytes)
+            .map_err(|e| Error::Image {
+                path: png.to_path_buf(),
+                message: e.to_string(),
+            })?
+            .to_rgba8();
+        let (width, height) = img.dimensions();
+        validate_size(width, height)?;
+        let color: Vec<[u8; 4]> = img.pixels().map(|p| p.0).collect();
+        let depth = match depth {
+            None => None,
+            Some(p) => {
+                let n = width as usize * height as usize;
+                let b =
+                    crate::obj::read_regular_file(p, (n * 4) as u64).map_err(|e| Error::Io {
+                        path: p.to_path_buf(),
+                        source: e,
+                    })?;
+                if b.len() != n * 4 {
+                    return Err(invalid!(
+                        "{}: {} bytes, {width}x{height} f32 needs {}",
+                        p.display(),
+                        b.len(),
+                        n * 4
+                    ));
+                }
+                Some(
+                    b.chunks_exact(4)
+                        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                        .collect(),
+                )
+            }
+        };
+        Ok(Framebuffer {
+            width,
+            height,
+            color,
+            depth,
+        })
+    }
+}
+
+/// Writes a pixel mask as an 8-bit gray PNG (255 = set).
+pub fn save_mask(path: impl AsRef<Path>, width: u32, height: u32, mask: &[bool]) -> Result<()> {
+    let path = path.as_ref();
+    let g: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    image::save_buffer(path, &g, width, height, image::ColorType::L8).map_err(|e| Error::Image {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// Reads a mask written by [`save_mask`] (any pixel above 127 is set).
+pub fn load_mask(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<bool>)> {
+    let path = path.as_ref();
+    let bytes =
+        crate::obj::read_regular_file(path, crate::limits::MAX_IMAGE_FILE_BYTES).map_err(|e| {
+            Error::Io {
+                path: path.to_path_buf(),
+                source: e,
+            }
+        })?;
+    let img = image::load_from_memory(&bytes)
+        .map_err(|e| Error::Image {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?
+        .to_luma8();
+    let (w, h) = img.dimensions();
+    Ok((w, h, img.pixels().map(|p| p.0[0] > 127).collect()))
+}
+
 /// One tile's rows of the target.
 pub struct TileTarget<'a> {
     /// Tile index (row-major).
