@@ -117,6 +117,9 @@ pub struct ChunkBins {
     pairs: Vec<(u32, u32)>,
     start: Vec<u32>,
     list: Vec<u32>,
+    tpairs: Vec<(u32, u32)>,
+    tstart: Vec<u32>,
+    tlist: Vec<u32>,
     /// What happened to this chunk's input.
     pub stats: FrontStats,
 }
@@ -129,19 +132,27 @@ impl ChunkBins {
         self.pairs.clear();
         self.list.clear();
         self.start.clear();
+        self.tpairs.clear();
+        self.tlist.clear();
+        self.tstart.clear();
         self.stats = FrontStats::default();
     }
 
-    /// Adds a set-up triangle to the bins of the tiles it touches.
-    pub fn push(&mut self, t: TriSetup, a: TriAttr, grid: &TileGrid) {
+    /// Adds a set-up triangle to the bins of the tiles it touches; transparent triangles go to
+    /// a second set of bins, drawn after opaque shading.
+    pub fn push(&mut self, t: TriSetup, a: TriAttr, grid: &TileGrid, transparent: bool) {
         let local = self.tris.len() as u32;
+        let pairs = if transparent {
+            &mut self.tpairs
+        } else {
+            &mut self.pairs
+        };
         let ts = grid.tile as i32;
         let (tx0, ty0) = (t.bbox[0] / ts, t.bbox[1] / ts);
         let (tx1, ty1) = (t.bbox[2] / ts, t.bbox[3] / ts);
-        let before = self.pairs.len();
+        let before = pairs.len();
         if tx0 == tx1 && ty0 == ty1 {
-            self.pairs
-                .push(((ty0 * grid.tiles_x as i32 + tx0) as u32, local));
+            pairs.push(((ty0 * grid.tiles_x as i32 + tx0) as u32, local));
         } else {
             for ty in ty0..=ty1 {
                 for tx in tx0..=tx1 {
@@ -156,13 +167,12 @@ impl ChunkBins {
                         e + a.max(0) * ((x1 - x0) as i64) + b.max(0) * ((y1 - y0) as i64) < 0
                     });
                     if !misses {
-                        self.pairs
-                            .push(((ty * grid.tiles_x as i32 + tx) as u32, local));
+                        pairs.push(((ty * grid.tiles_x as i32 + tx) as u32, local));
                     }
                 }
             }
         }
-        if self.pairs.len() > before {
+        if pairs.len() > before {
             self.tris.push(t);
             self.attrs.push(a);
         }
@@ -170,25 +180,25 @@ impl ChunkBins {
 
     /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).
     pub fn finish(&mut self, grid: &TileGrid) {
-        let n = grid.count();
-        self.start.clear();
-        self.start.resize(n + 1, 0);
-        for &(tile, _) in &self.pairs {
-            self.start[tile as usize + 1] += 1;
-        }
-        for i in 0..n {
-            self.start[i + 1] += self.start[i];
-        }
-        self.list.clear();
-        self.list.resize(self.pairs.len(), 0);
-        let mut fill: Vec<u32> = self.start[..n].to_vec();
-        for &(tile, tri) in &self.pairs {
-            let f = &mut fill[tile as usize];
-            self.list[*f as usize] = tri;
-            *f += 1;
-        }
-        self.stats.bin_entries = self.pairs.len() as u64;
+        counting_sort(&self.pairs, grid.count(), &mut self.start, &mut self.list);
+        counting_sort(
+            &self.tpairs,
+            grid.count(),
+            &mut self.tstart,
+            &mut self.tlist,
+        );
+        self.stats.bin_entries = (self.pairs.len() + self.tpairs.len()) as u64;
         self.stats.setup = self.tris.len() as u64;
+    }
+
+    /// Chunk-local indices of the transparent triangles binned to tile `tile`, in submission
+    /// order.
+    #[inline]
+    pub fn transparent_bin(&self, tile: usize) -> &[u32] {
+        match (self.tstart.get(tile), self.tstart.get(tile + 1)) {
+            (Some(&a), Some(&b)) => &self.tlist[a as usize..b as usize],
+            _ => &[],
+        }
     }
 
     /// The chunk-local triangle indices binned to tile `tile`, in submission order.
@@ -198,6 +208,28 @@ impl ChunkBins {
             (Some(&a), Some(&b)) => &self.list[a as usize..b as usize],
             _ => &[],
         }
+    }
+}
+
+/// Stable counting sort of `(key, value)` pairs by key into CSR form (`start` has `n + 1`
+/// offsets into `list`). Shared by the triangle bins and the light bins.
+pub fn counting_sort(pairs: &[(u32, u32)], n: usize, start: &mut Vec<u32>, list: &mut Vec<u32>) {
+    start.clear();
+    start.resize(n + 1, 0);
+    for &(k, _) in pairs {
+        start[k as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    list.clear();
+    list.resize(pairs.len(), 0);
+    // Fill with a running cursor per key: reuse the offsets shifted by one slot.
+    let mut fill: Vec<u32> = start[..n].to_vec();
+    for &(k, v) in pairs {
+        let f = &mut fill[k as usize];
+        list[*f as usize] = v;
+        *f += 1;
     }
 }
 
@@ -230,9 +262,9 @@ mod tests {
         // A thin diagonal sliver from the top-left to the bottom-right corner.
         let diag = px_tri(&vp, [(0.0, 0.0), (64.0, 63.0), (63.0, 64.0)]);
         let small = px_tri(&vp, [(1.0, 1.0), (5.0, 1.0), (1.0, 5.0)]);
-        c.push(small, TriAttr::default(), &grid);
-        c.push(diag, TriAttr::default(), &grid);
-        c.push(small, TriAttr::default(), &grid);
+        c.push(small, TriAttr::default(), &grid, false);
+        c.push(diag, TriAttr::default(), &grid, false);
+        c.push(small, TriAttr::default(), &grid, false);
         c.finish(&grid);
         assert_eq!(c.bin(0), &[0, 1, 2]);
         // The diagonal touches the 4 diagonal tiles and their neighbours at most, never the

@@ -190,3 +190,38 @@ pub fn demo_scene() -> (Scene, Camera) {
     };
     (scene, camera)
 }
+
+/// `n` coloured point lights scattered uniformly over a box (a fixed seed gives the same lights
+/// every time). Each has radius `radius` and an intensity that makes its inverse-square term
+/// fall to 1/256 at that radius, divided among the lights so a pixel reached by many is not
+/// blown out: `intensity = radius² / 256 · max(1, 16 / n)`.
+pub fn scatter_lights(
+    bounds: &crate::scene::Bounds,
+    n: usize,
+    radius: f32,
+    seed: u64,
+) -> Vec<PointLight> {
+    let mut s = seed ^ 0x9E37_79B9_7F4A_7C15;
+    let mut rnd = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let size = bounds.max - bounds.min;
+    let intensity = radius * radius / 256.0 * (16.0 / n.max(1) as f32).max(1.0);
+    (0..n)
+        .map(|_| {
+            let p = bounds.min + Vec3::new(rnd(), rnd(), rnd()) * size;
+            // A saturated hue.
+            let h = rnd() * 6.0;
+            let c = |k: f32| (((h + k) % 6.0 - 3.0).abs() - 1.0).clamp(0.0, 1.0);
+            PointLight {
+                position: p,
+                color: Vec3::new(c(0.0), c(4.0), c(2.0)),
+                intensity,
+                radius,
+            }
+        })
+        .collect()
+}

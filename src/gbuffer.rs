@@ -17,6 +17,7 @@ use crate::binning::{ChunkBins, TileRect};
 use crate::limits::CHUNK_LOCAL_BITS;
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Normals, Scene};
+use crate::shade::Sample;
 use crate::texture::sample_bilinear;
 use glam::{Vec2, Vec3};
 
@@ -145,39 +146,52 @@ impl GBuffer {
     }
 
     /// Writes pixel `i` from the source triangle `src`, the perspective-correct weights `b` of
-    /// its corners and the view depth `w`: the one place where attributes become channels, for
-    /// the rasterizer and the ray caster alike. Call [`GBuffer::prepare`] first.
+    /// its corners and the view depth `w`. Call [`GBuffer::prepare`] first.
     #[inline]
     pub fn write(&mut self, i: usize, scene: &Scene, src: usize, b: Vec3, w: f32) {
         let layout = self.layout;
-        let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
-        let n = match &scene.normals {
-            Normals::PerVertex(nv) => {
-                (nv[i0] * b.x + nv[i1] * b.y + nv[i2] * b.z).normalize_or_zero()
-            }
-            Normals::PerTriangle(nf) => nf[src].normalize_or_zero(),
-        };
-        self.normal[0][i] = n.x;
-        self.normal[1][i] = n.y;
-        self.normal[2][i] = n.z;
-        let m = scene.material_of(src) as usize;
+        let s = sample_at(scene, layout, src, b, w);
+        self.normal[0][i] = s.normal.x;
+        self.normal[1][i] = s.normal.y;
+        self.normal[2][i] = s.normal.z;
         if layout.material {
-            self.material[i] = m as u16;
+            self.material[i] = s.material as u16;
         }
         if layout.view_depth {
             self.view_depth[i] = w;
         }
         if layout.albedo {
-            let mat = &scene.materials[m];
-            let mut a = mat.diffuse;
-            if let (Some(t), Some(tc)) = (mat.diffuse_map, scene.texcoords.as_ref()) {
-                let uv: Vec2 = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
-                let texel = sample_bilinear(&scene.textures[t as usize], uv);
-                a *= Vec3::new(texel.x, texel.y, texel.z);
-            }
-            self.albedo[0][i] = a.x;
-            self.albedo[1][i] = a.y;
-            self.albedo[2][i] = a.z;
+            self.albedo[0][i] = s.albedo.x;
+            self.albedo[1][i] = s.albedo.y;
+            self.albedo[2][i] = s.albedo.z;
         }
+    }
+}
+
+/// The surface attributes of triangle `src` at weights `b` and view depth `w`, computed the way
+/// the g-buffer stores them: the one place where attributes are interpolated, for the deferred
+/// and forward paths, the rasterizer and the ray caster alike.
+#[inline]
+pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
+    let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
+    let normal = match &scene.normals {
+        Normals::PerVertex(nv) => (nv[i0] * b.x + nv[i1] * b.y + nv[i2] * b.z).normalize_or_zero(),
+        Normals::PerTriangle(nf) => nf[src].normalize_or_zero(),
+    };
+    let m = scene.material_of(src);
+    let mat = &scene.materials[m as usize];
+    let mut albedo = mat.diffuse;
+    if layout.albedo {
+        if let (Some(t), Some(tc)) = (mat.diffuse_map, scene.texcoords.as_ref()) {
+            let uv: Vec2 = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
+            let texel = sample_bilinear(&scene.textures[t as usize], uv);
+            albedo *= Vec3::new(texel.x, texel.y, texel.z);
+        }
+    }
+    Sample {
+        normal,
+        albedo,
+        material: if layout.material { m } else { 0 },
+        view_depth: w,
     }
 }

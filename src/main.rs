@@ -68,6 +68,21 @@ struct Common {
     /// Rasterize, or cast one primary ray per pixel (the accuracy reference).
     #[arg(long, value_enum, default_value_t = Method::Raster)]
     method: Method,
+    /// Deferred (g-buffer, then lights per pixel) or forward (lights per fragment) shading.
+    #[arg(long, value_enum, default_value_t = ShadingArg::Deferred)]
+    shading: ShadingArg,
+    /// Add N coloured point lights scattered over the scene's bounds (fixed seed).
+    #[arg(long, default_value_t = 0)]
+    lights: usize,
+    /// Radius of the scattered lights, as a fraction of the scene's radius.
+    #[arg(long, default_value_t = 0.2)]
+    light_radius: f32,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ShadingArg {
+    Deferred,
+    Forward,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -141,6 +156,13 @@ struct BenchArgs {
     /// rounding (for `tegula compare`).
     #[arg(long)]
     partial_mask: bool,
+    /// Load the model's MTL materials and textures (transparency included) instead of the
+    /// spec's gray albedo.
+    #[arg(long)]
+    materials: bool,
+    /// With --materials: draw every material opaque (to time the transparent pass).
+    #[arg(long)]
+    opaque: bool,
     #[command(flatten)]
     common: Common,
 }
@@ -179,8 +201,41 @@ fn options(c: &Common, encoding: Encoding) -> RenderOptions {
         tile_size: c.tile,
         cull_back_faces: c.cull_back_faces,
         encoding,
+        shading: match c.shading {
+            ShadingArg::Deferred => tegula::pipeline::Shading::Deferred,
+            ShadingArg::Forward => tegula::pipeline::Shading::Forward,
+        },
         ..RenderOptions::default()
     }
+}
+
+/// Adds the `--lights` point lights to a scene.
+fn add_lights(scene: &mut tegula::Scene, c: &Common) -> tegula::Result<()> {
+    if c.lights == 0 {
+        return Ok(());
+    }
+    if c.lights > tegula::limits::MAX_POINT_LIGHTS {
+        return Err(tegula::Error::InvalidParameter(format!(
+            "--lights {} exceeds {}",
+            c.lights,
+            tegula::limits::MAX_POINT_LIGHTS
+        )));
+    }
+    if !(c.light_radius.is_finite() && c.light_radius > 0.0) {
+        return Err(tegula::Error::InvalidParameter(format!(
+            "--light-radius {} must be > 0",
+            c.light_radius
+        )));
+    }
+    let b = scene.bounds.ok_or_else(|| {
+        tegula::Error::InvalidParameter("no bounds to scatter lights over".into())
+    })?;
+    let r = b.radius() * c.light_radius;
+    scene
+        .lights
+        .points
+        .extend(tegula::demo::scatter_lights(&b, c.lights, r, 1));
+    Ok(())
 }
 
 fn load(path: &PathBuf, opts: &LoadOptions) -> tegula::Result<tegula::Scene> {
@@ -223,6 +278,8 @@ fn render(a: RenderArgs) -> tegula::Result<()> {
     if let Some(f) = a.fov {
         camera.fov_y_deg = f;
     }
+    let mut scene = scene;
+    add_lights(&mut scene, &a.common)?;
     let enc = if a.linear {
         Encoding::Linear
     } else {
@@ -313,8 +370,19 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
             "--frames must be at least 1".into(),
         ));
     }
-    let scene = load(&a.model, &LoadOptions::scene_spec())?;
+    let mut scene = load(
+        &a.model,
+        &LoadOptions {
+            materials: a.materials,
+        },
+    )?;
+    if a.opaque {
+        for m in &mut scene.materials {
+            m.opacity = 1.0;
+        }
+    }
     let camera = framed(&scene, &a.common)?;
+    add_lights(&mut scene, &a.common)?;
     let mut r = Drawer::new(&a.common, Encoding::Linear, &scene)?;
     let mut fb = Framebuffer::new(a.common.width, a.common.height, true)?;
     for _ in 0..a.warmup {

@@ -12,13 +12,16 @@ use crate::binning::{ChunkBins, FrontStats, TileGrid, TileRect};
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
+use crate::gbuffer::sample_at;
 use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::limits::{self, CHUNK_LOCAL_BITS};
 use crate::raster::{count_coverage, mark_partial, AlphaTest, TileRaster};
 use crate::raycast::Bvh;
 use crate::scene::Scene;
-use crate::setup::{setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST};
-use crate::shade::{shade_tile, FrameLights, ShadeParams};
+use crate::setup::{setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST, FLAG_TRANSPARENT};
+use crate::shade::{
+    shade_sample, shade_tile, tile_depth_range, FrameLights, ShadeParams, TileLights,
+};
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{sample_bilinear, Encoding};
 use crate::vertex::{transform, transform64, Vertices, Viewport, OUT_NONFINITE};
@@ -38,6 +41,26 @@ pub struct RenderOptions {
     pub encoding: Encoding,
     /// Colour of pixels no triangle covers.
     pub background: [u8; 4],
+    /// Deferred (g-buffer, then lights per pixel) or forward (lights per fragment as drawn).
+    pub shading: Shading,
+    /// Split a tile's light lists into depth slices where its depth range is wide (clustered
+    /// shading). Changes speed only, never the image.
+    pub cluster_lights: bool,
+    /// Cull point lights per tile (screen rectangle, depth range). Off, every pixel loops over
+    /// every light: the reference that shows culling never drops a light that reaches a pixel.
+    pub cull_lights: bool,
+}
+
+/// How opaque surfaces are shaded (transparent ones are always shaded forward, after them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Shading {
+    /// Rasterize the tile into depth + visibility, fill the g-buffer once per pixel, then light
+    /// every pixel once: O(fragments + pixels · lights).
+    #[default]
+    Deferred,
+    /// Light every fragment that passes the depth test when it is drawn (the lecture's
+    /// algorithm 1): O(fragments · lights). Same image as deferred.
+    Forward,
 }
 
 impl Default for RenderOptions {
@@ -48,6 +71,9 @@ impl Default for RenderOptions {
             cull_back_faces: false,
             encoding: Encoding::Linear,
             background: [0, 0, 0, 255],
+            shading: Shading::Deferred,
+            cluster_lights: true,
+            cull_lights: true,
         }
     }
 }
@@ -116,8 +142,10 @@ impl std::fmt::Debug for Renderer {
 struct TileWorker {
     raster: TileRaster,
     gbuf: GBuffer,
-    color: Vec<[u8; 4]>,
-    active: Vec<u32>,
+    /// Linear colour, alpha 1 where something was drawn.
+    color: Vec<[f32; 4]>,
+    lights: TileLights,
+    transparent: Vec<(f32, u32, u32)>,
 }
 
 impl TileWorker {
@@ -125,10 +153,24 @@ impl TileWorker {
         TileWorker {
             raster: TileRaster::new(size),
             gbuf: GBuffer::new(size),
-            color: vec![[0; 4]; size * size],
-            active: Vec::new(),
+            color: vec![[0.0; 4]; size * size],
+            lights: TileLights::default(),
+            transparent: Vec::new(),
         }
     }
+}
+
+/// What every tile of a frame shares.
+struct TileCtx<'a> {
+    grid: TileGrid,
+    chunks: &'a [ChunkBins],
+    scene: &'a Scene,
+    layout: GBufferLayout,
+    alpha: SceneAlpha<'a>,
+    params: ShadeParams<'a>,
+    lights: &'a FrameLights,
+    shading: Shading,
+    cluster: bool,
 }
 
 /// Alpha test against the materials' `map_d` cut-outs.
@@ -207,7 +249,7 @@ impl Renderer {
             let (grid, n_chunks, mut stats) = self.front(scene, camera, w, h)?;
             stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
             let t2 = Instant::now();
-            self.lights.prepare(scene, camera, &grid);
+            self.lights.prepare(scene, camera, &grid, opts.cull_lights);
             stats.light_tile_pairs = (0..grid.count())
                 .map(|t| self.lights.binned(t) as u64)
                 .sum();
@@ -215,23 +257,26 @@ impl Renderer {
             stats.light_time = t3 - t2;
 
             let chunks = &self.chunks[..n_chunks];
-            let lights = &self.lights;
-            let alpha = SceneAlpha { chunks, scene };
-            let params = ShadeParams {
+            let ctx = TileCtx {
+                grid,
+                chunks,
                 scene,
-                encoding: opts.encoding,
-                background: opts.background,
+                layout,
+                alpha: SceneAlpha { chunks, scene },
+                params: ShadeParams {
+                    scene,
+                    encoding: opts.encoding,
+                    background: opts.background,
+                },
+                lights: &self.lights,
+                shading: opts.shading,
+                cluster: opts.cluster_lights,
             };
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
-            tiles.into_par_iter().for_each_init(
-                || TileWorker::new(size),
-                |wk, tt| {
-                    run_tile(
-                        wk, tt, &grid, chunks, scene, layout, &alpha, &params, lights,
-                    )
-                },
-            );
+            tiles
+                .into_par_iter()
+                .for_each_init(|| TileWorker::new(size), |wk, tt| run_tile(wk, tt, &ctx));
             stats.tile_time = t3.elapsed();
             Ok(stats)
         });
@@ -265,13 +310,22 @@ impl Renderer {
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
             let t0 = Instant::now();
-            self.lights.prepare(scene, camera, &grid);
+            self.lights.prepare(scene, camera, &grid, opts.cull_lights);
             let rays = RayFrame::new(camera, w, h);
-            let lights = &self.lights;
-            let params = ShadeParams {
+            let ctx = TileCtx {
+                grid,
+                chunks: &[],
                 scene,
-                encoding: opts.encoding,
-                background: opts.background,
+                layout,
+                alpha: SceneAlpha { chunks: &[], scene },
+                params: ShadeParams {
+                    scene,
+                    encoding: opts.encoding,
+                    background: opts.background,
+                },
+                lights: &self.lights,
+                shading: Shading::Deferred,
+                cluster: opts.cluster_lights,
             };
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
@@ -280,7 +334,8 @@ impl Renderer {
                 |wk, mut tt| {
                     let rect = grid.rect(tt.index);
                     raycast_tile(wk, &rect, scene, bvh, &rays, layout);
-                    shade_and_resolve(wk, &mut tt, &grid, &params, lights);
+                    deferred_shade(wk, &ctx, tt.index);
+                    resolve(wk, &mut tt, &ctx);
                 },
             );
             Ok(FrameStats {
@@ -443,11 +498,9 @@ impl Renderer {
             .materials
             .iter()
             .map(|m| {
-                if m.alpha_map.is_some() && scene.texcoords.is_some() {
-                    FLAG_ALPHA_TEST
-                } else {
-                    0
-                }
+                let cutout = m.alpha_map.is_some() && scene.texcoords.is_some();
+                (if cutout { FLAG_ALPHA_TEST } else { 0 })
+                    | (if m.opacity < 1.0 { FLAG_TRANSPARENT } else { 0 })
             })
             .collect();
         let verts = &self.verts;
@@ -592,7 +645,7 @@ fn front_end(
         let flags = mat_flags[scene.material_of(src) as usize];
         let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| {
             match setup_triangle(sv, vp, cull_back, src as u32, flags) {
-                Ok((ts, ta)) => chunk.push(ts, ta, grid),
+                Ok((ts, ta)) => chunk.push(ts, ta, grid, flags & FLAG_TRANSPARENT != 0),
                 Err(Rejected::Degenerate) => st.degenerate += 1,
                 Err(Rejected::BackFace) => st.backface += 1,
                 Err(Rejected::NoSamples) => st.no_samples += 1,
@@ -634,56 +687,158 @@ fn front_end(
     chunk.stats.bin_entries = bins;
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_tile(
-    wk: &mut TileWorker,
-    mut tt: TileTarget<'_>,
-    grid: &TileGrid,
-    chunks: &[ChunkBins],
-    scene: &Scene,
-    layout: GBufferLayout,
-    alpha: &SceneAlpha<'_>,
-    params: &ShadeParams<'_>,
-    lights: &FrameLights,
-) {
+/// The tile phase of one tile: opaque pass (deferred or forward), transparent pass, resolve.
+fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     let tile = tt.index;
-    let rect = grid.rect(tile);
+    let rect = c.grid.rect(tile);
     wk.raster.clear();
-    for (ci, chunk) in chunks.iter().enumerate() {
-        let base = (ci as u32) << CHUNK_LOCAL_BITS;
-        for &l in chunk.bin(tile) {
-            wk.raster
-                .draw(&rect, &chunk.tris[l as usize], base | l, alpha);
+    match c.shading {
+        Shading::Deferred => {
+            for (ci, chunk) in c.chunks.iter().enumerate() {
+                let base = (ci as u32) << CHUNK_LOCAL_BITS;
+                for &l in chunk.bin(tile) {
+                    wk.raster
+                        .draw(&rect, &chunk.tris[l as usize], base | l, &c.alpha);
+                }
+            }
+            wk.gbuf.fill(c.layout, &rect, &wk.raster, c.chunks, c.scene);
+            deferred_shade(wk, c, tile);
+        }
+        Shading::Forward => {
+            // Every binned light: the depth range is unknown until the tile is drawn.
+            wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
+            wk.color.fill([0.0; 4]);
+            let size = wk.raster.size();
+            for (ci, chunk) in c.chunks.iter().enumerate() {
+                let base = (ci as u32) << CHUNK_LOCAL_BITS;
+                for &l in chunk.bin(tile) {
+                    let attr = &chunk.attrs[l as usize];
+                    let (color, lights) = (&mut wk.color, &wk.lights);
+                    wk.raster.draw_each(
+                        &rect,
+                        &chunk.tris[l as usize],
+                        base | l,
+                        &c.alpha,
+                        |x, y| {
+                            color[y * size + x] = shade_fragment(c, lights, attr, &rect, x, y);
+                        },
+                    );
+                }
+            }
         }
     }
-    wk.gbuf.fill(layout, &rect, &wk.raster, chunks, scene);
-    shade_and_resolve(wk, &mut tt, grid, params, lights);
+    transparent_pass(wk, c, tile, &rect);
+    resolve(wk, &mut tt, c);
 }
 
-/// Deferred shading of a tile whose raster buffers and g-buffer are filled, then resolve.
-fn shade_and_resolve(
-    wk: &mut TileWorker,
-    tt: &mut TileTarget<'_>,
-    grid: &TileGrid,
-    params: &ShadeParams<'_>,
-    lights: &FrameLights,
-) {
-    let tile = tt.index;
-    let rect = grid.rect(tile);
-    let size = grid.tile as usize;
+/// Forward shading of one fragment of a set-up triangle at tile-local `(x, y)`.
+#[inline]
+fn shade_fragment(
+    c: &TileCtx<'_>,
+    lights: &TileLights,
+    attr: &crate::setup::TriAttr,
+    rect: &TileRect,
+    x: usize,
+    y: usize,
+) -> [f32; 4] {
+    let (px, py) = (rect.x0 + x as i32, rect.y0 + y as i32);
+    let (b, w) = attr.weights(px, py);
+    let s = sample_at(c.scene, c.layout, attr.src as usize, b, w);
+    let list = if c.layout.view_depth {
+        lights.for_depth(w)
+    } else {
+        &[]
+    };
+    let col = shade_sample(
+        c.scene,
+        c.lights,
+        list,
+        &s,
+        px as f32,
+        py as f32,
+        c.layout.view_depth,
+    );
+    [col.x, col.y, col.z, 1.0]
+}
+
+/// Deferred shading of a tile whose raster buffers and g-buffer are filled.
+fn deferred_shade(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize) {
+    let rect = c.grid.rect(tile);
+    let size = c.grid.tile as usize;
+    let (lo, hi) = if c.layout.view_depth && c.lights.has_points() {
+        tile_depth_range(&rect, &wk.raster, &wk.gbuf, size)
+    } else {
+        (1.0, 0.0)
+    };
+    wk.lights.build(c.lights, tile, lo, hi, c.cluster);
     shade_tile(
-        params,
-        lights,
-        tile,
+        &c.params,
+        c.lights,
+        &wk.lights,
         &rect,
         &wk.raster,
         &wk.gbuf,
         size,
-        &mut wk.active,
         &mut wk.color,
     );
+}
+
+/// The forward pass for transparent triangles: sorted back to front by their mean view depth
+/// (ties in submission order), depth-tested against the opaque depth without writing it, shaded
+/// per fragment and blended `α·src + (1 − α)·dst` in linear colour.
+fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
+    wk.transparent.clear();
+    for (ci, chunk) in c.chunks.iter().enumerate() {
+        for &l in chunk.transparent_bin(tile) {
+            wk.transparent
+                .push((chunk.attrs[l as usize].depth_key, ci as u32, l));
+        }
+    }
+    if wk.transparent.is_empty() {
+        return;
+    }
+    // Stable: equal keys keep submission order.
+    wk.transparent.sort_by(|a, b| b.0.total_cmp(&a.0));
+    // All binned lights: transparent surfaces lie anywhere in front of the opaque depth.
+    wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
+    let size = wk.raster.size();
+    let bg = c.params.background.map(|b| c.params.encoding.decode(b));
+    for &(_, ci, l) in &wk.transparent {
+        let chunk = &c.chunks[ci as usize];
+        let attr = &chunk.attrs[l as usize];
+        let opacity = c.scene.materials[c.scene.material_of(attr.src as usize) as usize].opacity;
+        let id = (ci << CHUNK_LOCAL_BITS) | l;
+        let (color, lights) = (&mut wk.color, &wk.lights);
+        wk.raster
+            .test_each(rect, &chunk.tris[l as usize], id, &c.alpha, |x, y, _| {
+                let src = shade_fragment(c, lights, attr, rect, x, y);
+                let dst = &mut color[y * size + x];
+                let under = if dst[3] > 0.0 {
+                    [dst[0], dst[1], dst[2]]
+                } else {
+                    [bg[0], bg[1], bg[2]]
+                };
+                for k in 0..3 {
+                    dst[k] = opacity * src[k] + (1.0 - opacity) * under[k];
+                }
+                dst[3] = 1.0;
+            });
+    }
+}
+
+/// Encodes the tile's colour into the target, and copies its depth.
+fn resolve(wk: &mut TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>) {
+    let size = c.grid.tile as usize;
+    let enc = c.params.encoding;
     for (y, row) in tt.color.iter_mut().enumerate() {
-        row.copy_from_slice(&wk.color[y * size..y * size + row.len()]);
+        for (x, px) in row.iter_mut().enumerate() {
+            let v = wk.color[y * size + x];
+            *px = if v[3] > 0.0 {
+                [enc.encode(v[0]), enc.encode(v[1]), enc.encode(v[2]), 255]
+            } else {
+                c.params.background
+            };
+        }
     }
     if let Some(depth) = tt.depth.as_mut() {
         for (y, row) in depth.iter_mut().enumerate() {

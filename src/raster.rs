@@ -94,33 +94,99 @@ impl TileRaster {
 
     /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
     pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
+        self.draw_each(r, t, id, alpha, |_, _| {});
+    }
+
+    /// [`TileRaster::draw`], then `on_pass(x, y)` for every tile-local pixel whose fragment
+    /// passed (the forward path shades there).
+    pub fn draw_each(
+        &mut self,
+        r: &TileRect,
+        t: &TriSetup,
+        id: u32,
+        alpha: &dyn AlphaTest,
+        mut on_pass: impl FnMut(usize, usize),
+    ) {
         if r.w as usize > self.size || r.h as usize > self.size {
             return; // a rectangle of another grid: nothing of it is ours
         }
-        let alpha_tested = t.flags & FLAG_ALPHA_TEST != 0;
         let id_v = i32x8::splat(id as i32);
         let gpr = self.size / LANES;
         let (depth, vis) = (&mut self.depth, &mut self.vis);
         walk(r, t, gpr, |slot, px0, py, cov, z| {
             let old = depth[slot];
-            let mut pass: i32x8 = bytemuck::cast(z.cmp_lt(old));
-            pass &= cov;
-            if alpha_tested && pass.any() {
-                let mut m = pass.to_array();
-                for (l, lane) in m.iter_mut().enumerate() {
-                    if *lane != 0 && !alpha.keep(id, px0 + l as i32, py) {
-                        *lane = 0;
-                    }
-                }
-                pass = i32x8::new(m);
-            }
+            let pass = depth_pass(z, old, cov, t, id, px0, py, alpha);
             if pass.none() {
                 return;
             }
             let pass_f: f32x8 = bytemuck::cast(pass);
             depth[slot] = pass_f.blend(z, old);
             vis[slot] = pass.blend(id_v, vis[slot]);
+            each_lane(pass, slot, gpr, &mut on_pass);
         });
+    }
+
+    /// Depth-tests a triangle against the tile without writing anything, calling `on_pass(x, y,
+    /// z)` for every fragment in front (the transparent pass blends there).
+    pub fn test_each(
+        &self,
+        r: &TileRect,
+        t: &TriSetup,
+        id: u32,
+        alpha: &dyn AlphaTest,
+        mut on_pass: impl FnMut(usize, usize, f32),
+    ) {
+        if r.w as usize > self.size || r.h as usize > self.size {
+            return;
+        }
+        let gpr = self.size / LANES;
+        walk(r, t, gpr, |slot, px0, py, cov, z| {
+            let pass = depth_pass(z, self.depth[slot], cov, t, id, px0, py, alpha);
+            if pass.none() {
+                return;
+            }
+            let zs = z.to_array();
+            each_lane(pass, slot, gpr, &mut |x, y| on_pass(x, y, zs[x % LANES]));
+        });
+    }
+}
+
+/// Lanes that are covered, in front (`LESS`), and kept by the alpha test.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn depth_pass(
+    z: f32x8,
+    old: f32x8,
+    cov: i32x8,
+    t: &TriSetup,
+    id: u32,
+    px0: i32,
+    py: i32,
+    alpha: &dyn AlphaTest,
+) -> i32x8 {
+    let mut pass: i32x8 = bytemuck::cast(z.cmp_lt(old));
+    pass &= cov;
+    if t.flags & FLAG_ALPHA_TEST != 0 && pass.any() {
+        let mut m = pass.to_array();
+        for (l, lane) in m.iter_mut().enumerate() {
+            if *lane != 0 && !alpha.keep(id, px0 + l as i32, py) {
+                *lane = 0;
+            }
+        }
+        pass = i32x8::new(m);
+    }
+    pass
+}
+
+/// Calls `f(x, y)` with the tile-local position of every set lane of group `slot`.
+#[inline(always)]
+fn each_lane(pass: i32x8, slot: usize, gpr: usize, f: &mut impl FnMut(usize, usize)) {
+    let mut bits = pass.move_mask() as u32;
+    let (y, x0) = (slot / gpr, (slot % gpr) * LANES);
+    while bits != 0 {
+        let l = bits.trailing_zeros() as usize;
+        f(x0 + l, y);
+        bits &= bits - 1;
     }
 }
 

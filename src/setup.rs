@@ -76,6 +76,9 @@ pub struct TriSetup {
 pub const FLAG_ALPHA_TEST: u32 = 1;
 /// The triangle was front-facing.
 pub const FLAG_FRONT: u32 = 2;
+/// The triangle's material is partly transparent: it is drawn in the forward pass after opaque
+/// shading, blended back to front.
+pub const FLAG_TRANSPARENT: u32 = 4;
 
 impl TriSetup {
     /// Edge `k`'s value at pixel `(px, py)` in per-pixel units; covered iff all three are >= 0.
@@ -128,6 +131,8 @@ pub struct TriAttr {
     pub x_ref: f32,
     /// See [`TriAttr::x_ref`].
     pub y_ref: f32,
+    /// Sort key of the transparent pass: the mean view depth `w` of the three corners.
+    pub depth_key: f32,
 }
 
 impl TriAttr {
@@ -293,6 +298,7 @@ pub fn setup_triangle(
         b2: plane(v0.bary.z * w0, v1.bary.z * w1, v2.bary.z * w2),
         x_ref: t.x_ref,
         y_ref: t.y_ref,
+        depth_key: (1.0 / w0 + 1.0 / w1 + 1.0 / w2) / 3.0,
     };
     Ok((t, attr))
 }

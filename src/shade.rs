@@ -42,11 +42,14 @@ pub struct FrameLights {
     dir_dx: Vec3,
     /// Change per pixel in y.
     dir_dy: Vec3,
+    cull: bool,
 }
 
 impl FrameLights {
-    /// Prepares the point lights and the per-pixel view rays for a frame.
-    pub fn prepare(&mut self, scene: &Scene, camera: &Camera, grid: &TileGrid) {
+    /// Prepares the point lights and the per-pixel view rays for a frame. Without `cull`, every
+    /// light is binned to every tile (and the per-tile depth test is skipped too).
+    pub fn prepare(&mut self, scene: &Scene, camera: &Camera, grid: &TileGrid, cull: bool) {
+        self.cull = cull;
         let (w, h) = (grid.width as f32, grid.height as f32);
         let aspect = w / h;
         let proj = camera.projection(aspect);
@@ -74,7 +77,8 @@ impl FrameLights {
             let rel = l.position - camera.eye;
             let cv = view.transform_vector3(rel);
             let dist = -cv.z;
-            if dist + radius < camera.near || dist - radius > camera.far {
+            let cull_r = radius * (1.0 + CULL_MARGIN);
+            if cull && (dist + cull_r < camera.near || dist - cull_r > camera.far) {
                 continue;
             }
             let idx = self.points.len() as u32;
@@ -84,10 +88,12 @@ impl FrameLights {
                 radius,
                 dist,
             });
+            // Cull with the margin (see `CULL_MARGIN`).
+            let radius = cull_r;
             // Screen rectangle of the sphere: the projected corners of its view-space box, or
             // the whole screen when the box reaches the near plane.
             let (mut x0, mut y0, mut x1, mut y1) = (0.0f32, 0.0f32, w, h);
-            if dist - radius > camera.near {
+            if cull && dist - radius > camera.near {
                 let (mut nx0, mut ny0, mut nx1, mut ny1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
                 for c in 0..8 {
                     let o = Vec3::new(
@@ -122,22 +128,12 @@ impl FrameLights {
                 }
             }
         }
-        let n = grid.count();
-        self.start.clear();
-        self.start.resize(n + 1, 0);
-        for &(t, _) in &self.pairs {
-            self.start[t as usize + 1] += 1;
-        }
-        for i in 0..n {
-            self.start[i + 1] += self.start[i];
-        }
-        self.list.clear();
-        self.list.resize(self.pairs.len(), 0);
-        let mut fill = self.start[..n].to_vec();
-        for &(t, l) in &self.pairs {
-            self.list[fill[t as usize] as usize] = l;
-            fill[t as usize] += 1;
-        }
+        crate::binning::counting_sort(&self.pairs, grid.count(), &mut self.start, &mut self.list);
+    }
+
+    /// Whether any point light survived the frame's culling.
+    pub fn has_points(&self) -> bool {
+        !self.points.is_empty()
     }
 
     /// Point lights binned to a tile (before its depth test).
@@ -156,113 +152,239 @@ pub struct ShadeParams<'a> {
     pub background: [u8; 4],
 }
 
-/// Shades one tile into `out` (`size × size` RGBA8, row-major); returns the number of point
-/// lights that survived the tile's depth-range test.
-#[allow(clippy::too_many_arguments)]
-pub fn shade_tile(
-    p: &ShadeParams<'_>,
+/// What the shader needs of one surface point: a g-buffer texel, or a fragment in the forward
+/// path.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    /// Unit normal, world space (zero if degenerate).
+    pub normal: Vec3,
+    /// Linear albedo.
+    pub albedo: Vec3,
+    /// Material index.
+    pub material: u32,
+    /// View depth `w` (only meaningful when positions are needed).
+    pub view_depth: f32,
+}
+
+/// Culling margin: a light is dropped only when it misses by more than this fraction of its
+/// radius, so a dropped light would also have failed the per-pixel `d² < r²` test in floating
+/// point; culled and unculled shading then add the same terms in the same order.
+const CULL_MARGIN: f32 = 1e-4;
+
+/// Depth slices of a tile's light lists are used when its depth range spans more than this
+/// factor (clustered shading).
+const CLUSTER_RATIO: f32 = 1.5;
+/// Most depth slices per tile.
+const MAX_SLICES: usize = 16;
+
+/// The point lights of one tile, optionally split into depth slices (clusters), every list in
+/// ascending light order.
+#[derive(Debug, Default)]
+pub struct TileLights {
+    lists: Vec<u32>,
+    start: Vec<u32>,
+    lo: f32,
+    log_lo: f32,
+    inv_log_step: f32,
+    slices: usize,
+}
+
+impl TileLights {
+    /// Lights binned to `tile` whose sphere reaches the view-depth range `[lo, hi]`, split into
+    /// depth slices when the range is wide. With `lo > hi` (nothing covered) the lists are empty.
+    pub fn build(&mut self, lights: &FrameLights, tile: usize, lo: f32, hi: f32, cluster: bool) {
+        self.lists.clear();
+        self.start.clear();
+        self.slices = 1;
+        self.lo = lo;
+        self.log_lo = 0.0;
+        self.inv_log_step = 0.0;
+        let range = &lights.list[lights.start[tile] as usize..lights.start[tile + 1] as usize];
+        let reaches = |pl: &PointView, a: f32, b: f32| {
+            let r = pl.radius * (1.0 + CULL_MARGIN);
+            pl.dist + r >= a && pl.dist - r <= b
+        };
+        if !lights.cull {
+            self.lists.extend_from_slice(range);
+            self.start.extend([0, range.len() as u32]);
+            return;
+        }
+        if lo > hi || lo.is_nan() || hi.is_nan() {
+            self.start.extend([0, 0]);
+            return;
+        }
+        let wide = cluster && lo > 0.0 && hi / lo > CLUSTER_RATIO && range.len() > 8;
+        if wide {
+            let ratio = (hi / lo).ln();
+            self.slices = ((ratio / CLUSTER_RATIO.ln()).ceil() as usize).clamp(2, MAX_SLICES);
+            self.log_lo = lo.ln();
+            self.inv_log_step = self.slices as f32 / ratio;
+        }
+        self.start.push(0);
+        for k in 0..self.slices {
+            let (a, b) = if self.slices == 1 {
+                (lo, hi)
+            } else {
+                // Slice k covers [lo·q^k, lo·q^(k+1)], widened by a hair against rounding.
+                let step = 1.0 / self.inv_log_step;
+                (
+                    (self.log_lo + step * k as f32).exp() * (1.0 - 1e-5),
+                    (self.log_lo + step * (k + 1) as f32).exp() * (1.0 + 1e-5),
+                )
+            };
+            for &l in range {
+                if reaches(&lights.points[l as usize], a, b) {
+                    self.lists.push(l);
+                }
+            }
+            self.start.push(self.lists.len() as u32);
+        }
+    }
+
+    /// The lights for a pixel at view depth `w`.
+    #[inline]
+    pub fn for_depth(&self, w: f32) -> &[u32] {
+        let k = if self.slices <= 1 {
+            0
+        } else {
+            (((w.ln() - self.log_lo) * self.inv_log_step) as usize).min(self.slices - 1)
+        };
+        &self.lists[self.start[k] as usize..self.start[k + 1] as usize]
+    }
+
+    /// Lights in all slices together (a light in several slices counts several times).
+    pub fn total(&self) -> usize {
+        self.lists.len()
+    }
+}
+
+/// Shades one surface point at pixel `(px, py)` with the given point lights: linear colour.
+#[inline]
+pub fn shade_sample(
+    scene: &Scene,
     lights: &FrameLights,
-    tile: usize,
+    list: &[u32],
+    s: &Sample,
+    px: f32,
+    py: f32,
+    positions: bool,
+) -> Vec3 {
+    let mat: &Material = &scene.materials[s.material as usize];
+    let n = s.normal;
+    let mut diffuse = scene.lights.ambient;
+    let mut spec = Vec3::ZERO;
+    let has_spec = mat.specular.max_element() > 0.0;
+    let (pos, view) = if positions {
+        let pos = (lights.dir0 + lights.dir_dx * px + lights.dir_dy * py) * s.view_depth;
+        (pos, (-pos).normalize_or_zero())
+    } else {
+        (Vec3::ZERO, Vec3::ZERO)
+    };
+    for d in &scene.lights.directional {
+        let ndl = n.dot(d.direction).max(0.0);
+        diffuse += d.color * ndl;
+        if has_spec && ndl > 0.0 {
+            let hv = (d.direction + view).normalize_or_zero();
+            spec += d.color * n.dot(hv).max(0.0).powf(mat.shininess);
+        }
+    }
+    for &l in list {
+        let pl = &lights.points[l as usize];
+        let lv = pl.rel - pos;
+        let d2 = lv.length_squared();
+        let r2 = pl.radius * pl.radius;
+        if d2 >= r2 {
+            continue;
+        }
+        let d2c = d2.max(r2 * 1e-6);
+        let ldir = lv * d2c.sqrt().recip();
+        let ndl = n.dot(ldir);
+        if ndl <= 0.0 {
+            continue;
+        }
+        let f = d2 / r2;
+        let win = (1.0 - f * f) * (1.0 - f * f);
+        let e = pl.color * (win / d2c);
+        diffuse += e * ndl;
+        if has_spec {
+            let hv = (ldir + view).normalize_or_zero();
+            spec += e * n.dot(hv).max(0.0).powf(mat.shininess);
+        }
+    }
+    mat.emissive + s.albedo * diffuse + mat.specular * spec
+}
+
+/// View-depth range `[lo, hi]` of the tile's covered pixels (`lo > hi` when none).
+pub fn tile_depth_range(
     rect: &TileRect,
     raster: &TileRaster,
     g: &GBuffer,
     size: usize,
-    active: &mut Vec<u32>,
-    out: &mut [[u8; 4]],
-) -> usize {
-    let layout = g.layout;
-    let scene = p.scene;
-    // Tile depth range from the g-buffer's view depth (only present when point lights exist).
-    active.clear();
-    if layout.view_depth && !lights.points.is_empty() {
-        let (mut lo, mut hi) = (f32::MAX, f32::MIN);
-        for y in 0..rect.h as usize {
-            for x in 0..rect.w as usize {
-                if raster.vis_at(x, y) != NO_TRIANGLE {
-                    let d = g.view_depth[y * size + x];
-                    lo = lo.min(d);
-                    hi = hi.max(d);
-                }
-            }
-        }
-        let range = &lights.list[lights.start[tile] as usize..lights.start[tile + 1] as usize];
-        for &l in range {
-            let pl = &lights.points[l as usize];
-            if pl.dist + pl.radius >= lo && pl.dist - pl.radius <= hi {
-                active.push(l);
+) -> (f32, f32) {
+    let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+    for y in 0..rect.h as usize {
+        for x in 0..rect.w as usize {
+            if raster.vis_at(x, y) != NO_TRIANGLE {
+                let d = g.view_depth[y * size + x];
+                lo = lo.min(d);
+                hi = hi.max(d);
             }
         }
     }
-    let default_mat = &scene.materials[0];
-    let amb = scene.lights.ambient;
+    (lo, hi)
+}
+
+/// Deferred shading of one tile from its g-buffer into `out` (`size × size` linear RGB, alpha 1
+/// where covered, 0 where background).
+#[allow(clippy::too_many_arguments)]
+pub fn shade_tile(
+    p: &ShadeParams<'_>,
+    lights: &FrameLights,
+    tl: &TileLights,
+    rect: &TileRect,
+    raster: &TileRaster,
+    g: &GBuffer,
+    size: usize,
+    out: &mut [[f32; 4]],
+) {
+    let layout = g.layout;
+    let scene = p.scene;
+    let all: &[u32] = &[];
     for y in 0..rect.h as usize {
         for x in 0..rect.w as usize {
-            let o = &mut out[y * size + x];
+            let i = y * size + x;
             if raster.vis_at(x, y) == NO_TRIANGLE {
-                *o = p.background;
+                out[i] = [0.0; 4];
                 continue;
             }
-            let i = y * size + x;
-            let n = Vec3::new(g.normal[0][i], g.normal[1][i], g.normal[2][i]);
-            let mat: &Material = if layout.material {
-                &scene.materials[g.material[i] as usize]
+            let material = if layout.material {
+                g.material[i] as u32
             } else {
-                default_mat
+                0
             };
             let albedo = if layout.albedo {
                 Vec3::new(g.albedo[0][i], g.albedo[1][i], g.albedo[2][i])
             } else {
-                mat.diffuse
+                scene.materials[material as usize].diffuse
             };
-            let mut diffuse = amb;
-            let mut spec = Vec3::ZERO;
-            let has_spec = mat.specular.max_element() > 0.0;
-            let (pos, view) = if layout.view_depth {
-                let (px, py) = ((rect.x0 as usize + x) as f32, (rect.y0 as usize + y) as f32);
-                let pos = (lights.dir0 + lights.dir_dx * px + lights.dir_dy * py) * g.view_depth[i];
-                (pos, (-pos).normalize_or_zero())
+            let s = Sample {
+                normal: Vec3::new(g.normal[0][i], g.normal[1][i], g.normal[2][i]),
+                albedo,
+                material,
+                view_depth: if layout.view_depth {
+                    g.view_depth[i]
+                } else {
+                    0.0
+                },
+            };
+            let list = if layout.view_depth {
+                tl.for_depth(s.view_depth)
             } else {
-                (Vec3::ZERO, Vec3::ZERO)
+                all
             };
-            for d in &scene.lights.directional {
-                let ndl = n.dot(d.direction).max(0.0);
-                diffuse += d.color * ndl;
-                if has_spec && ndl > 0.0 {
-                    let hv = (d.direction + view).normalize_or_zero();
-                    spec += d.color * n.dot(hv).max(0.0).powf(mat.shininess);
-                }
-            }
-            for &l in active.iter() {
-                let pl = &lights.points[l as usize];
-                let lv = pl.rel - pos;
-                let d2 = lv.length_squared();
-                let r2 = pl.radius * pl.radius;
-                if d2 >= r2 {
-                    continue;
-                }
-                let d2c = d2.max(r2 * 1e-6);
-                let ldir = lv * d2c.sqrt().recip();
-                let ndl = n.dot(ldir);
-                if ndl <= 0.0 {
-                    continue;
-                }
-                let f = d2 / r2;
-                let win = (1.0 - f * f) * (1.0 - f * f);
-                let e = pl.color * (win / d2c);
-                diffuse += e * ndl;
-                if has_spec {
-                    let hv = (ldir + view).normalize_or_zero();
-                    spec += e * n.dot(hv).max(0.0).powf(mat.shininess);
-                }
-            }
-            let c = mat.emissive + albedo * diffuse + mat.specular * spec;
-            *o = [
-                p.encoding.encode(c.x),
-                p.encoding.encode(c.y),
-                p.encoding.encode(c.z),
-                255,
-            ];
+            let (px, py) = ((rect.x0 as usize + x) as f32, (rect.y0 as usize + y) as f32);
+            let c = shade_sample(scene, lights, list, &s, px, py, layout.view_depth);
+            out[i] = [c.x, c.y, c.z, 1.0];
         }
     }
-    active.len()
 }

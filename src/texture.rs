@@ -53,6 +53,16 @@ pub enum Encoding {
 }
 
 impl Encoding {
+    /// Decodes one byte back to a linear value (the inverse of [`Encoding::encode`] up to
+    /// rounding).
+    #[inline]
+    pub fn decode(self, b: u8) -> f32 {
+        match self {
+            Encoding::Linear => b as f32 / 255.0,
+            Encoding::Srgb => srgb_to_linear_table()[b as usize],
+        }
+    }
+
     /// Encodes one channel.
     #[inline]
     pub fn encode(self, c: f32) -> u8 {

@@ -1,0 +1,287 @@
+//! Shading at scale: forward == deferred, light culling is exact, transparency blends in order.
+
+mod support;
+use support::*;
+use tegula::glam::Vec3;
+use tegula::pipeline::Shading;
+use tegula::scene::SceneBuilder;
+use tegula::{Camera, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer, Scene};
+
+fn render_with(scene: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
+    let mut r = Renderer::new(o).unwrap();
+    let mut fb = Framebuffer::new(w, h, true).unwrap();
+    r.render(scene, cam, &mut fb).unwrap();
+    fb
+}
+
+fn opts(shading: Shading) -> RenderOptions {
+    RenderOptions {
+        threads: 2,
+        shading,
+        encoding: Encoding::Srgb,
+        ..RenderOptions::default()
+    }
+}
+
+/// Opaque test scenes: the demo (textures, specular, 4 point lights), a model with 300
+/// scattered lights, and one with 3000 small lights.
+fn opaque_scenes() -> Vec<(String, Scene, Camera)> {
+    let mut v = vec![];
+    let (demo, cam) = tegula::demo::demo_scene();
+    v.push(("demo".to_string(), demo, cam));
+    for (rel, n, frac) in [
+        ("spot/cow.obj", 300, 0.3),
+        ("teapot/teapot.obj", 3000, 0.08),
+    ] {
+        let p = find_model(rel).unwrap();
+        let mut s = tegula::load_obj(&p, &tegula::LoadOptions::default())
+            .unwrap()
+            .scene;
+        let b = s.bounds.unwrap();
+        s.lights.points = tegula::demo::scatter_lights(&b, n, b.radius() * frac, 7);
+        let cam = spec_camera(&s);
+        v.push((format!("{rel} + {n} lights"), s, cam));
+    }
+    v
+}
+
+#[test]
+fn forward_equals_deferred_on_opaque_scenes() {
+    for (name, s, cam) in opaque_scenes() {
+        let d = render_with(&s, &cam, 320, 200, opts(Shading::Deferred));
+        let f = render_with(&s, &cam, 320, 200, opts(Shading::Forward));
+        let differ = d.color.iter().zip(&f.color).filter(|(a, b)| a != b).count();
+        assert_eq!(differ, 0, "{name}: {differ} pixels differ");
+        assert!(d.depth == f.depth, "{name}: depth");
+    }
+}
+
+#[test]
+fn light_culling_never_drops_a_light_that_reaches_a_pixel() {
+    for (name, s, cam) in opaque_scenes() {
+        let reference = render_with(
+            &s,
+            &cam,
+            320,
+            200,
+            RenderOptions {
+                cull_lights: false,
+                ..opts(Shading::Deferred)
+            },
+        );
+        for (cluster, tile) in [(true, 64), (false, 64), (true, 16)] {
+            let o = RenderOptions {
+                cluster_lights: cluster,
+                tile_size: tile,
+                ..opts(Shading::Deferred)
+            };
+            let culled = render_with(&s, &cam, 320, 200, o);
+            let differ = reference
+                .color
+                .iter()
+                .zip(&culled.color)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert_eq!(differ, 0, "{name}, clustered {cluster}, tile {tile}: {differ} pixels differ from unculled shading");
+        }
+    }
+}
+
+/// Lighting that makes the shaded colour equal the albedo, to check blending arithmetic.
+fn unlit() -> Lights {
+    Lights {
+        ambient: Vec3::ONE,
+        directional: vec![],
+        points: vec![],
+    }
+}
+
+fn cam() -> Camera {
+    Camera {
+        eye: Vec3::new(0.0, 0.0, 5.0),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        fov_y_deg: 40.0,
+        near: 0.5,
+        far: 20.0,
+    }
+}
+
+fn quad(b: &mut SceneBuilder, half: f32, z: f32, m: u32) {
+    let v: Vec<u32> = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+        .iter()
+        .map(|&(x, y)| b.vertex(Vec3::new(x * half, y * half, z), Some(Vec3::Z), None))
+        .collect();
+    b.triangle([v[0], v[1], v[2]], m);
+    b.triangle([v[0], v[2], v[3]], m);
+}
+
+#[test]
+fn transparent_quads_blend_back_to_front_to_the_exact_colour() {
+    let bg = [10u8, 20, 30, 255];
+    let layers = [
+        (Vec3::new(0.9, 0.1, 0.1), 0.5f32, -1.0f32),
+        (Vec3::new(0.1, 0.8, 0.2), 0.25, 0.0),
+        (Vec3::new(0.2, 0.3, 0.9), 0.75, 1.0),
+    ];
+    // Submission orders: front to back, back to front, shuffled: the result is the same.
+    for order in [[0usize, 1, 2], [2, 1, 0], [1, 2, 0]] {
+        let mut b = SceneBuilder::new();
+        let opaque = b.material(Material::diffuse("opaque", Vec3::new(0.5, 0.5, 0.5)));
+        quad(&mut b, 0.3, -2.0, opaque); // an opaque quad behind the middle
+        for &k in &order {
+            let (c, a, z) = layers[k];
+            let m = b.material(Material {
+                opacity: a,
+                ..Material::diffuse("glass", c)
+            });
+            quad(&mut b, 1.0, z, m);
+        }
+        let s = b.build(unlit()).unwrap();
+        let o = RenderOptions {
+            background: bg,
+            encoding: Encoding::Linear,
+            ..opts(Shading::Deferred)
+        };
+        let fb = render_with(&s, &cam(), 101, 101, o);
+        // Expected: background (or the opaque quad), then far to near.
+        let blend = |under: [f32; 3]| {
+            let mut d = under;
+            for &(c, a, _) in &layers {
+                for ch in 0..3 {
+                    d[ch] = a * c[ch] + (1.0 - a) * d[ch];
+                }
+            }
+            d.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+        };
+        let want_edge = blend(bg.map(|x| x as f32 / 255.0)[..3].try_into().unwrap());
+        let want_mid = blend([0.5; 3]);
+        let px = fb.pixel(38, 50);
+        assert_eq!(&px[..3], &want_edge, "order {order:?}: over the background");
+        let pm = fb.pixel(50, 50);
+        assert_eq!(&pm[..3], &want_mid, "order {order:?}: over the opaque quad");
+        // The opaque depth stays: transparent surfaces do not write depth.
+        let d = fb.depth.as_ref().unwrap();
+        assert_eq!(d[50 * 101 + 38], 1.0);
+        // Transparent quads in front of the opaque one leave its depth.
+        assert!(d[50 * 101 + 50] < 1.0);
+    }
+}
+
+#[test]
+fn no_double_blending_on_shared_edges() {
+    // A jittered grid of triangles at alpha 0.5 covering the whole view: every pixel the same.
+    let mut b = SceneBuilder::new();
+    let m = b.material(Material {
+        opacity: 0.5,
+        ..Material::diffuse("half", Vec3::new(0.8, 0.6, 0.4))
+    });
+    let n = 17;
+    let mut ids = vec![];
+    for j in 0..=n {
+        for i in 0..=n {
+            let interior = i % n != 0 && j % n != 0;
+            let jit = if interior {
+                ((i * 31 + j * 17) % 11) as f32 / 11.0 - 0.5
+            } else {
+                0.0
+            };
+            let jit2 = if interior {
+                ((i * 7 + j * 29) % 13) as f32 / 13.0 - 0.5
+            } else {
+                0.0
+            };
+            let p = Vec3::new(
+                (i as f32 + jit * 0.8) / n as f32 * 8.0 - 4.0,
+                (j as f32 + jit2 * 0.8) / n as f32 * 8.0 - 4.0,
+                0.0,
+            );
+            ids.push(b.vertex(p, Some(Vec3::Z), None));
+        }
+    }
+    for j in 0..n {
+        for i in 0..n {
+            let a = ids[j * (n + 1) + i];
+            let bb = ids[j * (n + 1) + i + 1];
+            let c = ids[(j + 1) * (n + 1) + i + 1];
+            let d = ids[(j + 1) * (n + 1) + i];
+            b.triangle([a, bb, c], m);
+            b.triangle([a, c, d], m);
+        }
+    }
+    let s = b.build(unlit()).unwrap();
+    for tile in [16, 64] {
+        let fb = render_with(
+            &s,
+            &cam(),
+            160,
+            120,
+            RenderOptions {
+                tile_size: tile,
+                ..opts(Shading::Deferred)
+            },
+        );
+        let first = fb.color[0];
+        let odd = fb.color.iter().filter(|&&p| p != first).count();
+        assert_eq!(odd, 0, "tile {tile}: {odd} pixels differ from {first:?}");
+        assert_ne!(first, [0, 0, 0, 255]);
+    }
+}
+
+#[test]
+fn transparency_is_deterministic_across_threads_and_tiles() {
+    let mut scenes: Vec<(Scene, Camera)> = vec![];
+    if let Some(p) = find_model("living_room/living_room.obj") {
+        let s = tegula::load_obj(&p, &tegula::LoadOptions::default())
+            .unwrap()
+            .scene;
+        let c = Camera {
+            eye: Vec3::new(5.1052, 0.7311, -2.3179),
+            target: Vec3::new(4.1434, 0.8055, -2.0544),
+            fov_y_deg: 60.0,
+            ..spec_camera(&s)
+        };
+        scenes.push((s, c));
+    }
+    // Always: the transparency test model (d 0.75) plus a few intersecting transparent quads.
+    let p = find_model("transparency_d_tr/tr-and-d-issue-43.obj").unwrap();
+    let s = tegula::load_obj(&p, &tegula::LoadOptions::default())
+        .unwrap()
+        .scene;
+    assert!(s.materials.iter().any(|m| m.opacity < 1.0));
+    let c = spec_camera(&s);
+    scenes.push((s, c));
+    for (s, c) in &scenes {
+        let base = render_with(
+            s,
+            c,
+            200,
+            150,
+            RenderOptions {
+                threads: 1,
+                ..opts(Shading::Deferred)
+            },
+        );
+        for (threads, tile, shading) in [
+            (2, 64, Shading::Deferred),
+            (2, 16, Shading::Forward),
+            (3, 40, Shading::Deferred),
+        ] {
+            let fb = render_with(
+                s,
+                c,
+                200,
+                150,
+                RenderOptions {
+                    threads,
+                    tile_size: tile,
+                    ..opts(shading)
+                },
+            );
+            assert!(
+                fb.color == base.color,
+                "threads {threads} tile {tile} {shading:?}"
+            );
+        }
+    }
+}
