@@ -131,26 +131,47 @@ impl GBuffer {
         self.prepare(layout);
         let s = self.size;
         let local_mask = (1u32 << CHUNK_LOCAL_BITS) - 1;
+        // Flat normals and no channel that varies across a triangle: every pixel of a triangle
+        // gets the same values, so neighbours that share the triangle reuse them.
+        let flat = matches!(scene.normals, Normals::PerTriangle(_))
+            && !layout.albedo
+            && !layout.view_depth;
+        let gpr = s / crate::raster::LANES;
+        let mut last = NO_TRIANGLE;
+        let mut cached: Option<Sample> = None;
         for y in 0..rect.h as usize {
-            for x in 0..rect.w as usize {
-                let id = raster.vis_at(x, y);
-                if id == NO_TRIANGLE {
-                    continue;
+            for gx in 0..(rect.w as usize).div_ceil(crate::raster::LANES) {
+                let ids = raster.vis[y * gpr + gx].to_array();
+                for (l, &id) in ids.iter().enumerate() {
+                    let x = gx * crate::raster::LANES + l;
+                    let id = id as u32;
+                    if id == NO_TRIANGLE || x >= rect.w as usize {
+                        continue;
+                    }
+                    let chunk = &chunks[(id >> CHUNK_LOCAL_BITS) as usize];
+                    let attr = &chunk.attrs[(id & local_mask) as usize];
+                    let i = y * s + x;
+                    if flat {
+                        if id != last || cached.is_none() {
+                            cached =
+                                Some(sample_at(scene, layout, attr.src as usize, Vec3::ZERO, 0.0));
+                            last = id;
+                        }
+                        if let Some(c) = cached {
+                            self.store(i, &c);
+                        }
+                    } else {
+                        let (b, w) = attr.weights(rect.x0 + x as i32, rect.y0 + y as i32);
+                        self.write(i, scene, attr.src as usize, b, w);
+                    }
                 }
-                let chunk = &chunks[(id >> CHUNK_LOCAL_BITS) as usize];
-                let attr = &chunk.attrs[(id & local_mask) as usize];
-                let (b, w) = attr.weights(rect.x0 + x as i32, rect.y0 + y as i32);
-                self.write(y * s + x, scene, attr.src as usize, b, w);
             }
         }
     }
 
-    /// Writes pixel `i` from the source triangle `src`, the perspective-correct weights `b` of
-    /// its corners and the view depth `w`. Call [`GBuffer::prepare`] first.
     #[inline]
-    pub fn write(&mut self, i: usize, scene: &Scene, src: usize, b: Vec3, w: f32) {
+    fn store(&mut self, i: usize, s: &Sample) {
         let layout = self.layout;
-        let s = sample_at(scene, layout, src, b, w);
         self.normal[0][i] = s.normal.x;
         self.normal[1][i] = s.normal.y;
         self.normal[2][i] = s.normal.z;
@@ -158,13 +179,21 @@ impl GBuffer {
             self.material[i] = s.material as u16;
         }
         if layout.view_depth {
-            self.view_depth[i] = w;
+            self.view_depth[i] = s.view_depth;
         }
         if layout.albedo {
             self.albedo[0][i] = s.albedo.x;
             self.albedo[1][i] = s.albedo.y;
             self.albedo[2][i] = s.albedo.z;
         }
+    }
+
+    /// Writes pixel `i` from the source triangle `src`, the perspective-correct weights `b` of
+    /// its corners and the view depth `w`. Call [`GBuffer::prepare`] first.
+    #[inline]
+    pub fn write(&mut self, i: usize, scene: &Scene, src: usize, b: Vec3, w: f32) {
+        let s = sample_at(scene, self.layout, src, b, w);
+        self.store(i, &s);
     }
 }
 

@@ -1,6 +1,8 @@
 //! The `tegula` command line: `render` a model (or the built-in demo) to a PNG, `bench` the
 //! peer scene of `SCENE_SPEC.md`.
 
+mod chart;
+
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -29,6 +31,33 @@ enum Cmd {
     /// partial (PREFIX.partial.png of either) and unexplained, depth error, colour PSNR. Exits 1
     /// when a mismatch is unexplained.
     Compare(CompareArgs),
+    /// Frame time against point-light count, forward and deferred shading interleaved: prints a
+    /// markdown table and writes an SVG chart with the crossover marked.
+    Lights(LightsArgs),
+}
+
+#[derive(Args)]
+struct LightsArgs {
+    /// OBJ file (loaded with its materials).
+    model: PathBuf,
+    /// Light counts to measure.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1,4,16,64,256,1024,4096,10000"
+    )]
+    counts: Vec<usize>,
+    /// Timed frames per count and method.
+    #[arg(long, default_value_t = 5)]
+    frames: usize,
+    /// Vertical field of view in degrees.
+    #[arg(long)]
+    fov: Option<f32>,
+    /// Write the chart here.
+    #[arg(long, default_value = "lights.svg")]
+    svg: PathBuf,
+    #[command(flatten)]
+    common: Common,
 }
 
 #[derive(Args)]
@@ -42,7 +71,7 @@ struct CompareArgs {
     allow: usize,
 }
 
-#[derive(Args)]
+#[derive(Args, Clone)]
 struct Common {
     /// Image width in pixels.
     #[arg(long, short = 'W', default_value_t = 1920)]
@@ -185,6 +214,7 @@ fn main() -> ExitCode {
         Cmd::Render(a) => render(a),
         Cmd::Bench(a) => bench(a),
         Cmd::Compare(a) => compare(a),
+        Cmd::Lights(a) => lights(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -384,7 +414,9 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
     let camera = framed(&scene, &a.common)?;
     add_lights(&mut scene, &a.common)?;
     let mut r = Drawer::new(&a.common, Encoding::Linear, &scene)?;
-    let mut fb = Framebuffer::new(a.common.width, a.common.height, true)?;
+    // Timed frames resolve colour only; depth is a readback (excluded by SCENE_SPEC.md, as
+    // llvmpipe's glReadPixels is): one more frame with a depth target after timing writes it.
+    let mut fb = Framebuffer::new(a.common.width, a.common.height, false)?;
     for _ in 0..a.warmup {
         r.draw(&scene, &camera, &mut fb)?;
     }
@@ -397,6 +429,8 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stats.push(s);
     }
     if let Some(p) = &a.out {
+        let mut fb = Framebuffer::new(a.common.width, a.common.height, true)?;
+        r.draw(&scene, &camera, &mut fb)?;
         fb.save_png(with_suffix(p, ".png"))?;
         fb.save_depth(with_suffix(p, ".depth.f32"))?;
         if a.partial_mask {
@@ -448,5 +482,116 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stage(&|s| s.light_time),
         stage(&|s| s.tile_time),
     );
+    Ok(())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn lights(a: LightsArgs) -> tegula::Result<()> {
+    tegula::target::validate_size(a.common.width, a.common.height)?;
+    let base = load(&a.model, &LoadOptions::default())?;
+    let mut camera = framed(&base, &a.common)?;
+    if let Some(f) = a.fov {
+        camera.fov_y_deg = f;
+    }
+    let b = base
+        .bounds
+        .ok_or_else(|| tegula::Error::InvalidParameter("empty scene".into()))?;
+    let mut fb = Framebuffer::new(a.common.width, a.common.height, false)?;
+    let mk = |sh: ShadingArg| {
+        let c = Common {
+            shading: sh,
+            ..a.common.clone()
+        };
+        Renderer::new(options(&c, Encoding::Srgb))
+    };
+    let (mut def, mut fwd) = (mk(ShadingArg::Deferred)?, mk(ShadingArg::Forward)?);
+    println!("| lights | deferred ms | forward ms | forward / deferred |");
+    println!("|---:|---:|---:|---:|");
+    let mut rows = vec![];
+    for &n in &a.counts {
+        let mut s = base.clone();
+        s.lights.points =
+            tegula::demo::scatter_lights(&b, n, b.radius() * a.common.light_radius, 1);
+        let (mut td, mut tf) = (vec![], vec![]);
+        def.render(&s, &camera, &mut fb)?;
+        fwd.render(&s, &camera, &mut fb)?;
+        for _ in 0..a.frames.max(1) {
+            let t = Instant::now();
+            def.render(&s, &camera, &mut fb)?;
+            td.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
+            fwd.render(&s, &camera, &mut fb)?;
+            tf.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let (md, mf) = (median(td), median(tf));
+        println!("| {n} | {md:.2} | {mf:.2} | {:.2} |", mf / md);
+        rows.push((n as f64, md, mf));
+    }
+    // Crossover: where forward stops being faster, interpolated in log(count).
+    let mut vlines = vec![];
+    for w in rows.windows(2) {
+        let (d0, d1) = (w[0].2 - w[0].1, w[1].2 - w[1].1);
+        if d0 <= 0.0 && d1 > 0.0 {
+            let f = d0 / (d0 - d1);
+            let x = (w[0].0.ln() + f * (w[1].0.ln() - w[0].0.ln())).exp();
+            vlines.push((x, format!("crossover ≈ {x:.0} lights")));
+            println!("crossover: forward is faster below ~{x:.0} lights, deferred above");
+        }
+    }
+    if vlines.is_empty() {
+        let faster = if rows.iter().all(|r| r.2 > r.1) {
+            "deferred"
+        } else {
+            "forward"
+        };
+        println!("no crossover in the measured range: {faster} is faster throughout");
+    }
+    let chart = chart::Chart {
+        title: format!(
+            "{}: frame time vs point lights ({}x{}, {} threads)",
+            a.model
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            a.common.width,
+            a.common.height,
+            def.threads()
+        ),
+        x_label: "point lights".into(),
+        y_label: "median frame time (ms)".into(),
+        log_x: true,
+        log_y: true,
+        series: vec![
+            chart::Series {
+                name: "deferred".into(),
+                color: "#1f77b4",
+                style: chart::Style::Line,
+                points: rows.iter().map(|r| (r.0, r.1, String::new())).collect(),
+            },
+            chart::Series {
+                name: "forward".into(),
+                color: "#d62728",
+                style: chart::Style::Line,
+                points: rows.iter().map(|r| (r.0, r.2, String::new())).collect(),
+            },
+        ],
+        vlines,
+    };
+    std::fs::write(&a.svg, chart.to_svg()).map_err(|e| tegula::Error::Io {
+        path: a.svg.clone(),
+        source: e,
+    })?;
+    eprintln!("tegula: chart written to {}", a.svg.display());
     Ok(())
 }

@@ -23,7 +23,7 @@ use crate::shade::{
     shade_sample, shade_tile, tile_depth_range, FrameLights, ShadeParams, TileLights,
 };
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
-use crate::texture::{sample_bilinear, Encoding};
+use crate::texture::{encode_linear4, sample_bilinear, Encoding};
 use crate::vertex::{transform, transform64, Vertices, Viewport, OUT_NONFINITE};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -696,7 +696,11 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
         Shading::Deferred => {
             for (ci, chunk) in c.chunks.iter().enumerate() {
                 let base = (ci as u32) << CHUNK_LOCAL_BITS;
-                for &l in chunk.bin(tile) {
+                let bin = chunk.bin(tile);
+                for (k, &l) in bin.iter().enumerate() {
+                    if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
+                        prefetch(&chunk.tris[ahead as usize]);
+                    }
                     wk.raster
                         .draw(&rect, &chunk.tris[l as usize], base | l, &c.alpha);
                 }
@@ -729,6 +733,26 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     }
     transparent_pass(wk, c, tile, &rect);
     resolve(wk, &mut tt, c);
+}
+
+/// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie
+/// scattered through the chunk's array, and each costs a cache miss otherwise.
+const PREFETCH_AHEAD: usize = 4;
+
+/// Asks the CPU to start loading a set-up triangle into the cache.
+#[inline(always)]
+fn prefetch(t: &crate::setup::TriSetup) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is only a hint; it never faults and reads nothing into the program,
+    // and the pointer comes from a live reference.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p = t as *const _ as *const i8;
+        _mm_prefetch::<_MM_HINT_T0>(p);
+        _mm_prefetch::<_MM_HINT_T0>(p.add(64));
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = t;
 }
 
 /// Forward shading of one fragment of a set-up triangle at tile-local `(x, y)`.
@@ -829,22 +853,31 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
 /// Encodes the tile's colour into the target, and copies its depth.
 fn resolve(wk: &mut TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>) {
     let size = c.grid.tile as usize;
-    let enc = c.params.encoding;
+    let bg = c.params.background;
     for (y, row) in tt.color.iter_mut().enumerate() {
-        for (x, px) in row.iter_mut().enumerate() {
-            let v = wk.color[y * size + x];
-            *px = if v[3] > 0.0 {
-                [enc.encode(v[0]), enc.encode(v[1]), enc.encode(v[2]), 255]
-            } else {
-                c.params.background
-            };
+        let src = &wk.color[y * size..y * size + row.len()];
+        // One loop per encoding, so the linear one vectorizes.
+        match c.params.encoding {
+            Encoding::Linear => {
+                for (px, v) in row.iter_mut().zip(src) {
+                    *px = if v[3] > 0.0 { encode_linear4(*v) } else { bg };
+                }
+            }
+            enc => {
+                for (px, v) in row.iter_mut().zip(src) {
+                    *px = if v[3] > 0.0 {
+                        [enc.encode(v[0]), enc.encode(v[1]), enc.encode(v[2]), 255]
+                    } else {
+                        bg
+                    };
+                }
+            }
         }
     }
     if let Some(depth) = tt.depth.as_mut() {
+        let tile_depth: &[f32] = bytemuck::cast_slice(&wk.raster.depth);
         for (y, row) in depth.iter_mut().enumerate() {
-            for (x, d) in row.iter_mut().enumerate() {
-                *d = wk.raster.depth_at(x, y);
-            }
+            row.copy_from_slice(&tile_depth[y * size..y * size + row.len()]);
         }
     }
 }

@@ -350,6 +350,10 @@ pub fn shade_tile(
     let layout = g.layout;
     let scene = p.scene;
     let all: &[u32] = &[];
+    if tl.total() == 0 && scene.materials.iter().all(|m| m.specular == Vec3::ZERO) {
+        shade_tile_directional(scene, rect, raster, g, size, out);
+        return;
+    }
     for y in 0..rect.h as usize {
         for x in 0..rect.w as usize {
             let i = y * size + x;
@@ -385,6 +389,99 @@ pub fn shade_tile(
             let (px, py) = ((rect.x0 as usize + x) as f32, (rect.y0 as usize + y) as f32);
             let c = shade_sample(scene, lights, list, &s, px, py, layout.view_depth);
             out[i] = [c.x, c.y, c.z, 1.0];
+        }
+    }
+}
+
+/// [`shade_tile`] for tiles lit only by the ambient term and directional lights, with no
+/// specular material: 8 pixels at a time. The operations are [`shade_sample`]'s, in its order,
+/// so the result is the same to the bit (forward shading, which uses the scalar code, must
+/// match).
+fn shade_tile_directional(
+    scene: &Scene,
+    rect: &TileRect,
+    raster: &TileRaster,
+    g: &GBuffer,
+    size: usize,
+    out: &mut [[f32; 4]],
+) {
+    use wide::{f32x8, i32x8, CmpEq};
+    let layout = g.layout;
+    let amb = scene.lights.ambient;
+    let dirs: Vec<([f32x8; 3], [f32x8; 3])> = scene
+        .lights
+        .directional
+        .iter()
+        .map(|d| {
+            (
+                d.direction.to_array().map(f32x8::splat),
+                d.color.to_array().map(f32x8::splat),
+            )
+        })
+        .collect();
+    let m0 = &scene.materials[0];
+    let any_emissive = scene.materials.iter().any(|m| m.emissive != Vec3::ZERO);
+    let load = |v: &[f32], i: usize| f32x8::new(v[i..i + 8].try_into().unwrap_or([0.0; 8]));
+    let gpr = size / crate::raster::LANES;
+    for y in 0..rect.h as usize {
+        for gx in 0..(rect.w as usize).div_ceil(8) {
+            let i = y * size + gx * 8;
+            let vis = raster.vis[y * gpr + gx];
+            let empty = vis.cmp_eq(i32x8::splat(NO_TRIANGLE as i32));
+            if empty.all() {
+                out[i..i + 8].fill([0.0; 4]);
+                continue;
+            }
+            let n = [
+                load(&g.normal[0], i),
+                load(&g.normal[1], i),
+                load(&g.normal[2], i),
+            ];
+            let mut diffuse = amb.to_array().map(f32x8::splat);
+            for (d, c) in &dirs {
+                // `0.max(x)` is `0 < x ? x : 0`: NaN gives 0, as `f32::max` does.
+                let ndl = f32x8::ZERO.max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
+                for k in 0..3 {
+                    diffuse[k] += c[k] * ndl;
+                }
+            }
+            let mut albedo = if layout.albedo {
+                [
+                    load(&g.albedo[0], i),
+                    load(&g.albedo[1], i),
+                    load(&g.albedo[2], i),
+                ]
+            } else if layout.material {
+                let d: [Vec3; 8] =
+                    std::array::from_fn(|l| scene.materials[g.material[i + l] as usize].diffuse);
+                [0, 1, 2].map(|k| f32x8::new(d.map(|v| v[k])))
+            } else {
+                m0.diffuse.to_array().map(f32x8::splat)
+            };
+            for k in 0..3 {
+                albedo[k] *= diffuse[k];
+            }
+            let (r, gg, b) = (
+                albedo[0].to_array(),
+                albedo[1].to_array(),
+                albedo[2].to_array(),
+            );
+            let e = empty.to_array();
+            for l in 0..8 {
+                out[i + l] = if e[l] != 0 {
+                    [0.0; 4]
+                } else if any_emissive {
+                    let m = if layout.material {
+                        g.material[i + l] as usize
+                    } else {
+                        0
+                    };
+                    let em = scene.materials[m].emissive;
+                    [em.x + r[l], em.y + gg[l], em.z + b[l], 1.0]
+                } else {
+                    [r[l], gg[l], b[l], 1.0]
+                };
+            }
         }
     }
 }

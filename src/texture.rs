@@ -76,6 +76,19 @@ impl Encoding {
     }
 }
 
+/// [`Encoding::Linear`]'s `encode` of three channels at once, alpha set to 255: the same bytes,
+/// four lanes at a time (`0.max(c)` maps NaN to 0 as `clamp` + `as u8` do, truncating
+/// `c·255 + 0.5` is its rounding).
+#[inline]
+pub fn encode_linear4(v: [f32; 4]) -> [u8; 4] {
+    use wide::f32x4;
+    let c = f32x4::new(v);
+    let e = (f32x4::ZERO.max(c).min(f32x4::ONE) * f32x4::splat(255.0) + f32x4::splat(0.5))
+        .trunc_int()
+        .to_array();
+    [e[0] as u8, e[1] as u8, e[2] as u8, 255]
+}
+
 /// Bilinear sample with wrap-around addressing at OBJ texture coordinates (`v = 0` is the
 /// image's bottom row). Colour comes back linear (decoded from sRGB); alpha as stored / 255.
 pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
@@ -118,6 +131,41 @@ mod tests {
         assert_eq!(Encoding::Srgb.encode(1.0), 255);
         assert_eq!(Encoding::Srgb.encode(0.2158), 128);
         assert_eq!(Encoding::Srgb.encode(0.0), 0);
+    }
+
+    #[test]
+    fn four_lane_linear_encoding_matches_the_scalar_one() {
+        let mut vals = vec![
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.0,
+            1.0,
+            -1.0,
+            2.0,
+            1e30,
+            -1e-30,
+        ];
+        for i in 0..=2550 {
+            let c = i as f32 / 2550.0;
+            vals.extend([c, c.next_up(), c.next_down(), (i as f32 + 0.5) / 255.0]);
+        }
+        for w in vals.chunks(3) {
+            let v = [
+                w[0],
+                *w.get(1).unwrap_or(&0.0),
+                *w.get(2).unwrap_or(&0.0),
+                1.0,
+            ];
+            let want = [
+                Encoding::Linear.encode(v[0]),
+                Encoding::Linear.encode(v[1]),
+                Encoding::Linear.encode(v[2]),
+                255,
+            ];
+            assert_eq!(encode_linear4(v), want, "{v:?}");
+        }
     }
 
     #[test]

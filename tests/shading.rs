@@ -29,6 +29,11 @@ fn opaque_scenes() -> Vec<(String, Scene, Camera)> {
     let mut v = vec![];
     let (demo, cam) = tegula::demo::demo_scene();
     v.push(("demo".to_string(), demo, cam));
+    // The SCENE_SPEC lighting only (the deferred path's 8-wide directional shader).
+    let p = find_model("spider/spider.obj").unwrap();
+    let s = load_spec(&p);
+    let c = spec_camera(&s);
+    v.push(("spider (spec)".to_string(), s, c));
     for (rel, n, frac) in [
         ("spot/cow.obj", 300, 0.3),
         ("teapot/teapot.obj", 3000, 0.08),
