@@ -470,7 +470,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         "tegula"
     };
     println!(
-        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4}}}",
+        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"clipped\":{},\"no_samples\":{},\"peak_rss_mb\":{:.1}}}",
         fb.width,
         fb.height,
         a.frames,
@@ -481,6 +481,11 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stage(&|s| s.front_time),
         stage(&|s| s.light_time),
         stage(&|s| s.tile_time),
+        stats.last().map_or(0, |s| s.front.setup),
+        stats.last().map_or(0, |s| s.front.bin_entries),
+        stats.last().map_or(0, |s| s.front.clipped),
+        stats.last().map_or(0, |s| s.front.no_samples),
+        peak_rss_mb(),
     );
     Ok(())
 }
@@ -594,4 +599,18 @@ fn lights(a: LightsArgs) -> tegula::Result<()> {
     })?;
     eprintln!("tegula: chart written to {}", a.svg.display());
     Ok(())
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`), in MiB; 0 where unknown.
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
 }

@@ -73,12 +73,8 @@ impl Viewport {
     pub fn project(&self, c: Vec4) -> ScreenVertex {
         let inv_w = 1.0 / c.w;
         let lim = (GUARD_BAND_PX * SUBPIXEL_ONE) as f32;
-        let x = (c.x * inv_w * self.sx + self.ox)
-            .round_ties_even()
-            .clamp(-lim, lim);
-        let y = (c.y * inv_w * self.sy + self.oy)
-            .round_ties_even()
-            .clamp(-lim, lim);
+        let x = round_even((c.x * inv_w * self.sx + self.ox).clamp(-lim, lim));
+        let y = round_even((c.y * inv_w * self.sy + self.oy).clamp(-lim, lim));
         ScreenVertex {
             x: x as i32,
             y: y as i32,
@@ -92,12 +88,8 @@ impl Viewport {
     pub fn project64(&self, c: DVec4) -> ScreenVertex {
         let inv_w = 1.0 / c.w;
         let lim = (GUARD_BAND_PX * SUBPIXEL_ONE) as f64;
-        let x = (c.x * inv_w * self.sx as f64 + self.ox as f64)
-            .round_ties_even()
-            .clamp(-lim, lim);
-        let y = (c.y * inv_w * self.sy as f64 + self.oy as f64)
-            .round_ties_even()
-            .clamp(-lim, lim);
+        let x = round_even64((c.x * inv_w * self.sx as f64 + self.ox as f64).clamp(-lim, lim));
+        let y = round_even64((c.y * inv_w * self.sy as f64 + self.oy as f64).clamp(-lim, lim));
         ScreenVertex {
             x: x as i32,
             y: y as i32,
@@ -109,7 +101,38 @@ impl Viewport {
     /// The outcode of a clip-space vertex: which planes it is outside of.
     #[inline]
     pub fn outcode(&self, c: Vec4) -> u8 {
-        self.outcode64(c.as_dvec4())
+        if !c.is_finite() {
+            return OUT_NONFINITE;
+        }
+        // f32 first: near and far distances are sums of two floats, whose rounded sign is
+        // always the exact sign; a side distance `x ± g·w` has two roundings, so its f32 sign is
+        // trusted only when the value is clear of the rounding error, else it is redone in f64.
+        // The result equals `outcode64` bit for bit.
+        let mut code = 0;
+        if c.z + c.w < 0.0 {
+            code |= OUT_NEAR;
+        }
+        if c.w - c.z < 0.0 {
+            code |= OUT_FAR;
+        }
+        for (v, g, lo, hi) in [
+            (c.x, self.gx, OUT_LEFT, OUT_RIGHT),
+            (c.y, self.gy, OUT_BOTTOM, OUT_TOP),
+        ] {
+            let gw = g * c.w;
+            let margin = gw.abs() * (1.0 / (1u32 << 22) as f32) + f32::MIN_POSITIVE;
+            let (dl, dh) = (v + gw, gw - v);
+            if dl.abs() <= margin || dh.abs() <= margin || !gw.is_finite() {
+                return self.outcode64(c.as_dvec4());
+            }
+            if dl < 0.0 {
+                code |= lo;
+            }
+            if dh < 0.0 {
+                code |= hi;
+            }
+        }
+        code
     }
 
     /// [`Viewport::outcode`] of f64 clip coordinates (the clipper's own type).
@@ -130,6 +153,22 @@ impl Viewport {
         }
         code
     }
+}
+
+/// Rounds to the nearest integer, ties to even, for |x| <= 2^22 (adding and removing 1.5·2^23
+/// leaves the rounding to the FPU's default mode; `round_ties_even` is a libm call on x86-64
+/// without SSE4.1).
+#[inline(always)]
+fn round_even(x: f32) -> f32 {
+    const M: f32 = 12582912.0; // 1.5 * 2^23
+    (x + M) - M
+}
+
+/// [`round_even`] in f64, for |x| <= 2^51.
+#[inline(always)]
+fn round_even64(x: f64) -> f64 {
+    const M: f64 = 6755399441055744.0; // 1.5 * 2^52
+    (x + M) - M
 }
 
 /// Outside the near plane `z >= -w`.
@@ -244,6 +283,51 @@ mod tests {
         // NDC 0 is the centre of the middle pixel of an odd-sized target.
         assert_eq!((s.x, s.y), (vp.center_x(2), vp.center_y(1)));
         assert_eq!(s.z, 0.0);
+    }
+
+    #[test]
+    fn rounding_is_ties_to_even_and_fast_outcodes_are_exact() {
+        for x in [
+            0.5f32,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            2097152.5,
+            -2097151.5,
+            3.4999998,
+            7.0,
+            -0.49999997,
+        ] {
+            assert_eq!(round_even(x), x.round_ties_even(), "{x}");
+            assert_eq!(round_even64(x as f64), (x as f64).round_ties_even(), "{x}");
+        }
+        let vp = Viewport::new(97, 31);
+        let mut s = 7u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..200_000 {
+            let w = (rnd() * 4.0 - 1.0) as f32;
+            let mut c = Vec4::new(
+                (rnd() - 0.5) as f32 * 40.0,
+                (rnd() - 0.5) as f32 * 40.0,
+                (rnd() * 2.0 - 1.0) as f32 * w * 1.1,
+                w,
+            );
+            // Push coordinates onto or next to the planes.
+            match (rnd() * 6.0) as u32 {
+                0 => c.x = vp.gx * c.w,
+                1 => c.x = (-vp.gx * c.w).next_up(),
+                2 => c.y = (vp.gy * c.w).next_down(),
+                3 => c.z = -c.w,
+                _ => {}
+            }
+            assert_eq!(vp.outcode(c), vp.outcode64(c.as_dvec4()), "{c}");
+        }
     }
 
     #[test]
