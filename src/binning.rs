@@ -7,7 +7,10 @@
 //! triangle order and then counting-sorted by tile (a stable sort), so every bin is one
 //! contiguous slice. All buffers are kept across frames.
 
-use crate::setup::{TriAttr, TriSetup};
+use crate::limits::CHUNK_LOCAL_BITS;
+use crate::scene::Scene;
+use crate::setup::{attr_setup, classify, raster_setup, SetupVertex, TriAttr, TriSetup};
+use crate::vertex::{Vertices, Viewport};
 
 /// The screen's division into square tiles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,21 +110,74 @@ impl std::ops::AddAssign for FrontStats {
     }
 }
 
-/// One chunk's set-up triangles and bins.
+/// A bin entry: `STORED | i` names set-up triangle `i` stored in the chunk (clipped pieces,
+/// cut-out and transparent materials); anything else is a source triangle index, set up again
+/// in the tile from the vertex phase's snapped vertices. Small triangles, the vast majority of
+/// big meshes, then cost 4 bytes in the front end instead of a stored set-up.
+pub type TriRef = u32;
+
+/// Tag bit of stored triangles, in [`TriRef`]s and visibility ids.
+pub const STORED: u32 = 1 << 31;
+
+/// Visibility id of stored triangle `local` of chunk `chunk`.
+#[inline]
+pub fn stored_id(chunk: usize, local: u32) -> u32 {
+    STORED | ((chunk as u32) << CHUNK_LOCAL_BITS) | local
+}
+
+/// One chunk's bins and stored set-up triangles.
 #[derive(Default, Debug)]
 pub struct ChunkBins {
-    /// Set-up triangles, rasterizer part.
+    /// Stored set-up triangles, rasterizer part.
     pub tris: Vec<TriSetup>,
-    /// Set-up triangles, attribute part (same index).
+    /// Stored set-up triangles, attribute part (same index).
     pub attrs: Vec<TriAttr>,
-    pairs: Vec<(u32, u32)>,
+    pairs: Vec<(u32, TriRef)>,
     start: Vec<u32>,
-    list: Vec<u32>,
-    tpairs: Vec<(u32, u32)>,
+    list: Vec<TriRef>,
+    tpairs: Vec<(u32, TriRef)>,
     tstart: Vec<u32>,
-    tlist: Vec<u32>,
+    tlist: Vec<TriRef>,
     /// What happened to this chunk's input.
     pub stats: FrontStats,
+}
+
+/// Appends `(tile, r)` for every tile the triangle touches, skipping tiles of its box that its
+/// edges miss (long thin diagonals). `t` is needed only when the box spans several tiles.
+fn bin_tiles(
+    pairs: &mut Vec<(u32, TriRef)>,
+    bbox: [i32; 4],
+    t: Option<&TriSetup>,
+    grid: &TileGrid,
+    r: TriRef,
+) -> bool {
+    let ts = grid.tile as i32;
+    let (tx0, ty0) = (bbox[0] / ts, bbox[1] / ts);
+    let (tx1, ty1) = (bbox[2] / ts, bbox[3] / ts);
+    let before = pairs.len();
+    if tx0 == tx1 && ty0 == ty1 {
+        pairs.push(((ty0 * grid.tiles_x as i32 + tx0) as u32, r));
+        return true;
+    }
+    for ty in ty0..=ty1 {
+        for tx in tx0..=tx1 {
+            let misses = t.is_some_and(|t| {
+                let x0 = (tx * ts).max(bbox[0]);
+                let y0 = (ty * ts).max(bbox[1]);
+                let x1 = (tx * ts + ts - 1).min(bbox[2]);
+                let y1 = (ty * ts + ts - 1).min(bbox[3]);
+                (0..3).any(|k| {
+                    let e = t.edge_at(k, x0, y0);
+                    let (a, b) = (t.a[k] as i64, t.b[k] as i64);
+                    e + a.max(0) * ((x1 - x0) as i64) + b.max(0) * ((y1 - y0) as i64) < 0
+                })
+            });
+            if !misses {
+                pairs.push(((ty * grid.tiles_x as i32 + tx) as u32, r));
+            }
+        }
+    }
+    pairs.len() > before
 }
 
 impl ChunkBins {
@@ -138,8 +194,8 @@ impl ChunkBins {
         self.stats = FrontStats::default();
     }
 
-    /// Adds a set-up triangle to the bins of the tiles it touches; transparent triangles go to
-    /// a second set of bins, drawn after opaque shading.
+    /// Stores a set-up triangle and bins it; transparent triangles go to a second set of bins,
+    /// drawn after opaque shading.
     pub fn push(&mut self, t: TriSetup, a: TriAttr, grid: &TileGrid, transparent: bool) {
         let local = self.tris.len() as u32;
         let pairs = if transparent {
@@ -147,35 +203,16 @@ impl ChunkBins {
         } else {
             &mut self.pairs
         };
-        let ts = grid.tile as i32;
-        let (tx0, ty0) = (t.bbox[0] / ts, t.bbox[1] / ts);
-        let (tx1, ty1) = (t.bbox[2] / ts, t.bbox[3] / ts);
-        let before = pairs.len();
-        if tx0 == tx1 && ty0 == ty1 {
-            pairs.push(((ty0 * grid.tiles_x as i32 + tx0) as u32, local));
-        } else {
-            for ty in ty0..=ty1 {
-                for tx in tx0..=tx1 {
-                    // Skip tiles of the box that the triangle misses (long thin diagonals).
-                    let x0 = (tx * ts).max(t.bbox[0]);
-                    let y0 = (ty * ts).max(t.bbox[1]);
-                    let x1 = (tx * ts + ts - 1).min(t.bbox[2]);
-                    let y1 = (ty * ts + ts - 1).min(t.bbox[3]);
-                    let misses = (0..3).any(|k| {
-                        let e = t.edge_at(k, x0, y0);
-                        let (a, b) = (t.a[k] as i64, t.b[k] as i64);
-                        e + a.max(0) * ((x1 - x0) as i64) + b.max(0) * ((y1 - y0) as i64) < 0
-                    });
-                    if !misses {
-                        pairs.push(((ty * grid.tiles_x as i32 + tx) as u32, local));
-                    }
-                }
-            }
-        }
-        if pairs.len() > before {
+        if bin_tiles(pairs, t.bbox, Some(&t), grid, STORED | local) {
             self.tris.push(t);
             self.attrs.push(a);
         }
+    }
+
+    /// Bins source triangle `src` by reference. `t` (its raster set-up) is needed only when its
+    /// box spans several tiles.
+    pub fn push_source(&mut self, src: u32, bbox: [i32; 4], t: Option<&TriSetup>, grid: &TileGrid) {
+        bin_tiles(&mut self.pairs, bbox, t, grid, src);
     }
 
     /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).
@@ -188,25 +225,93 @@ impl ChunkBins {
             &mut self.tlist,
         );
         self.stats.bin_entries = (self.pairs.len() + self.tpairs.len()) as u64;
-        self.stats.setup = self.tris.len() as u64;
     }
 
-    /// Chunk-local indices of the transparent triangles binned to tile `tile`, in submission
-    /// order.
+    /// The transparent triangles binned to tile `tile` (all stored), in submission order.
     #[inline]
-    pub fn transparent_bin(&self, tile: usize) -> &[u32] {
+    pub fn transparent_bin(&self, tile: usize) -> &[TriRef] {
         match (self.tstart.get(tile), self.tstart.get(tile + 1)) {
             (Some(&a), Some(&b)) => &self.tlist[a as usize..b as usize],
             _ => &[],
         }
     }
 
-    /// The chunk-local triangle indices binned to tile `tile`, in submission order.
+    /// The opaque triangles binned to tile `tile`, in submission order.
     #[inline]
-    pub fn bin(&self, tile: usize) -> &[u32] {
+    pub fn bin(&self, tile: usize) -> &[TriRef] {
         match (self.start.get(tile), self.start.get(tile + 1)) {
             (Some(&a), Some(&b)) => &self.list[a as usize..b as usize],
             _ => &[],
+        }
+    }
+}
+
+/// Everything needed to turn a bin entry or a visibility id back into a set-up triangle.
+pub struct FrameTris<'a> {
+    /// The frame's chunks.
+    pub chunks: &'a [ChunkBins],
+    /// The scene.
+    pub scene: &'a Scene,
+    /// The vertex phase's output.
+    pub verts: &'a Vertices,
+    /// The viewport.
+    pub vp: Viewport,
+    /// Back-face culling as in the front end.
+    pub cull_back: bool,
+}
+
+impl FrameTris<'_> {
+    fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
+        let t = self.scene.triangles.get(src as usize)?;
+        let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
+        classify(sv, &self.vp, self.cull_back).ok()
+    }
+
+    /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.
+    #[inline]
+    pub fn setup(&self, chunk: usize, r: TriRef) -> Option<(TriSetup, u32)> {
+        if r & STORED != 0 {
+            let local = r & !STORED;
+            let t = *self.chunks.get(chunk)?.tris.get(local as usize)?;
+            Some((t, stored_id(chunk, local)))
+        } else {
+            let c = self.classify_source(r)?;
+            Some((raster_setup(&c, &self.vp, 0), r))
+        }
+    }
+
+    /// Starts loading what [`FrameTris::setup`] of entry `r` will read.
+    #[inline(always)]
+    pub fn prefetch(&self, chunk: usize, r: TriRef) {
+        if r & STORED != 0 {
+            if let Some(t) = self
+                .chunks
+                .get(chunk)
+                .and_then(|c| c.tris.get((r & !STORED) as usize))
+            {
+                crate::pipeline::prefetch(t);
+            }
+        } else if let Some(t) = self.scene.triangles.get(r as usize) {
+            crate::pipeline::prefetch(t);
+            for &i in t {
+                if let Some(v) = self.verts.screen.get(i as usize) {
+                    crate::pipeline::prefetch(v);
+                }
+            }
+        }
+    }
+
+    /// The attribute set-up of the triangle with visibility id `id`.
+    #[inline]
+    pub fn attr(&self, id: u32) -> Option<TriAttr> {
+        if id & STORED != 0 {
+            let chunk = ((id & !STORED) >> CHUNK_LOCAL_BITS) as usize;
+            let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
+            self.chunks.get(chunk)?.attrs.get(local as usize).copied()
+        } else {
+            let c = self.classify_source(id)?;
+            let t = raster_setup(&c, &self.vp, 0);
+            Some(attr_setup(&c, &t, id))
         }
     }
 }
@@ -266,12 +371,12 @@ mod tests {
         c.push(diag, TriAttr::default(), &grid, false);
         c.push(small, TriAttr::default(), &grid, false);
         c.finish(&grid);
-        assert_eq!(c.bin(0), &[0, 1, 2]);
+        assert_eq!(c.bin(0), &[STORED, STORED | 1, STORED | 2]);
         // The diagonal touches the 4 diagonal tiles and their neighbours at most, never the
         // far corners.
         assert_eq!(c.bin(3), &[] as &[u32]);
         assert_eq!(c.bin(12), &[] as &[u32]);
-        assert_eq!(c.bin(15), &[1]);
-        assert_eq!(c.bin(5), &[1]);
+        assert_eq!(c.bin(15), &[STORED | 1]);
+        assert_eq!(c.bin(5), &[STORED | 1]);
     }
 }

@@ -13,10 +13,10 @@
 //! Filling from the visibility buffer interpolates attributes once per pixel, for the visible
 //! triangle only, however much overdraw the tile had.
 
-use crate::binning::{ChunkBins, TileRect};
-use crate::limits::CHUNK_LOCAL_BITS;
+use crate::binning::{FrameTris, TileRect};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Normals, Scene};
+use crate::setup::TriAttr;
 use crate::shade::Sample;
 use crate::texture::sample_bilinear;
 use glam::{Vec2, Vec3};
@@ -125,12 +125,11 @@ impl GBuffer {
         layout: GBufferLayout,
         rect: &TileRect,
         raster: &TileRaster,
-        chunks: &[ChunkBins],
+        tris: &FrameTris<'_>,
         scene: &Scene,
     ) {
         self.prepare(layout);
         let s = self.size;
-        let local_mask = (1u32 << CHUNK_LOCAL_BITS) - 1;
         // Flat normals and no channel that varies across a triangle: every pixel of a triangle
         // gets the same values, so neighbours that share the triangle reuse them.
         let flat = matches!(scene.normals, Normals::PerTriangle(_))
@@ -139,6 +138,7 @@ impl GBuffer {
         let gpr = s / crate::raster::LANES;
         let mut last = NO_TRIANGLE;
         let mut cached: Option<Sample> = None;
+        let mut attr: Option<(TriAttr, TriData<'_>)> = None;
         for y in 0..rect.h as usize {
             for gx in 0..(rect.w as usize).div_ceil(crate::raster::LANES) {
                 let ids = raster.vis[y * gpr + gx].to_array();
@@ -148,21 +148,23 @@ impl GBuffer {
                     if id == NO_TRIANGLE || x >= rect.w as usize {
                         continue;
                     }
-                    let chunk = &chunks[(id >> CHUNK_LOCAL_BITS) as usize];
-                    let attr = &chunk.attrs[(id & local_mask) as usize];
                     let i = y * s + x;
-                    if flat {
-                        if id != last || cached.is_none() {
-                            cached =
-                                Some(sample_at(scene, layout, attr.src as usize, Vec3::ZERO, 0.0));
-                            last = id;
-                        }
-                        if let Some(c) = cached {
-                            self.store(i, &c);
-                        }
-                    } else {
-                        let (b, w) = attr.weights(rect.x0 + x as i32, rect.y0 + y as i32);
-                        self.write(i, scene, attr.src as usize, b, w);
+                    if id != last {
+                        // Neighbours mostly share a triangle: its attribute set-up is made once.
+                        last = id;
+                        attr = tris
+                            .attr(id)
+                            .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
+                        cached = match (&attr, flat) {
+                            (Some((_, d)), true) => Some(d.sample(Vec3::ZERO, 0.0)),
+                            _ => None,
+                        };
+                    }
+                    if let Some(c) = &cached {
+                        self.store(i, c);
+                    } else if let Some((a, d)) = &attr {
+                        let (b, w) = a.weights(rect.x0 + x as i32, rect.y0 + y as i32);
+                        self.store(i, &d.sample(b, w));
                     }
                 }
             }
@@ -197,30 +199,71 @@ impl GBuffer {
     }
 }
 
-/// The surface attributes of triangle `src` at weights `b` and view depth `w`, computed the way
-/// the g-buffer stores them: the one place where attributes are interpolated, for the deferred
-/// and forward paths, the rasterizer and the ray caster alike.
-#[inline]
-pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
-    let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
-    let normal = match &scene.normals {
-        Normals::PerVertex(nv) => (nv[i0] * b.x + nv[i1] * b.y + nv[i2] * b.z).normalize_or_zero(),
-        Normals::PerTriangle(nf) => nf[src].normalize_or_zero(),
-    };
-    let m = scene.material_of(src);
-    let mat = &scene.materials[m as usize];
-    let mut albedo = mat.diffuse;
-    if layout.albedo {
-        if let (Some(t), Some(tc)) = (mat.diffuse_map, scene.texcoords.as_ref()) {
-            let uv: Vec2 = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
-            let texel = sample_bilinear(&scene.textures[t as usize], uv);
-            albedo *= Vec3::new(texel.x, texel.y, texel.z);
+/// What interpolation needs of one source triangle, gathered once per triangle rather than per
+/// pixel (a tile's pixels come in runs of the same triangle).
+#[derive(Clone, Copy, Debug)]
+pub struct TriData<'a> {
+    normals: [Vec3; 3],
+    smooth: bool,
+    uv: Option<([Vec2; 3], &'a crate::scene::Texture)>,
+    diffuse: Vec3,
+    material: u32,
+}
+
+impl<'a> TriData<'a> {
+    /// Gathers triangle `src`'s corner data for `layout`.
+    #[inline]
+    pub fn new(scene: &'a Scene, layout: GBufferLayout, src: usize) -> TriData<'a> {
+        let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
+        let (normals, smooth) = match &scene.normals {
+            Normals::PerVertex(nv) => ([nv[i0], nv[i1], nv[i2]], true),
+            Normals::PerTriangle(nf) => ([nf[src]; 3], false),
+        };
+        let m = scene.material_of(src);
+        let mat = &scene.materials[m as usize];
+        let uv = match (layout.albedo, mat.diffuse_map, scene.texcoords.as_ref()) {
+            (true, Some(t), Some(tc)) => {
+                Some(([tc[i0], tc[i1], tc[i2]], &scene.textures[t as usize]))
+            }
+            _ => None,
+        };
+        TriData {
+            normals,
+            smooth,
+            uv,
+            diffuse: mat.diffuse,
+            material: if layout.material { m } else { 0 },
         }
     }
-    Sample {
-        normal,
-        albedo,
-        material: if layout.material { m } else { 0 },
-        view_depth: w,
+
+    /// The surface attributes at weights `b` and view depth `w`, computed the way the g-buffer
+    /// stores them: the one place where attributes are interpolated, for the deferred and
+    /// forward paths, the rasterizer and the ray caster alike.
+    #[inline]
+    pub fn sample(&self, b: Vec3, w: f32) -> Sample {
+        let n = self.normals;
+        let normal = if self.smooth {
+            (n[0] * b.x + n[1] * b.y + n[2] * b.z).normalize_or_zero()
+        } else {
+            n[0].normalize_or_zero()
+        };
+        let mut albedo = self.diffuse;
+        if let Some((tc, tex)) = &self.uv {
+            let uv: Vec2 = tc[0] * b.x + tc[1] * b.y + tc[2] * b.z;
+            let texel = sample_bilinear(tex, uv);
+            albedo *= Vec3::new(texel.x, texel.y, texel.z);
+        }
+        Sample {
+            normal,
+            albedo,
+            material: self.material,
+            view_depth: w,
+        }
     }
+}
+
+/// [`TriData::sample`] of triangle `src` in one call.
+#[inline]
+pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
+    TriData::new(scene, layout, src).sample(b, w)
 }

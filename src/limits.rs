@@ -38,17 +38,19 @@ pub const MAX_CLIPPED_VERTICES: usize = 9;
 /// See [`MAX_CLIPPED_VERTICES`].
 pub const MAX_CLIPPED_TRIANGLES: usize = MAX_CLIPPED_VERTICES - 2;
 
-/// Triangles are set up and binned in chunks; a visibility id packs the chunk into its top bits.
+/// Triangles are set up and binned in chunks; the visibility id of a triangle stored in its
+/// chunk is `1` (tag bit), the chunk (these bits), then its index in the chunk.
 pub const CHUNK_BITS: u32 = 8;
-/// Bits left for the triangle index within a chunk.
-pub const CHUNK_LOCAL_BITS: u32 = 32 - CHUNK_BITS;
+/// Bits left for the stored triangle's index within a chunk.
+pub const CHUNK_LOCAL_BITS: u32 = 31 - CHUNK_BITS;
 /// Most chunks per frame.
 pub const MAX_CHUNKS: usize = 1 << CHUNK_BITS;
 /// Most input triangles per chunk: every one may become [`MAX_CLIPPED_TRIANGLES`] set-up ones,
 /// and all of them must have a local index below `2^CHUNK_LOCAL_BITS - 1` (the last value marks
 /// "no triangle").
 pub const MAX_CHUNK_INPUT: usize = ((1usize << CHUNK_LOCAL_BITS) - 2) / MAX_CLIPPED_TRIANGLES;
-/// Most triangles one frame accepts (about 482 million).
+/// Most triangles one frame accepts (about 306 million; source triangle indices must also
+/// stay below the tag bit, 2^31).
 pub const MAX_TRIANGLES: usize = MAX_CHUNKS * MAX_CHUNK_INPUT;
 
 /// Most vertices one scene may hold (vertex indices are `u32`).

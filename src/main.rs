@@ -129,7 +129,16 @@ struct Drawer {
 impl Drawer {
     fn new(c: &Common, encoding: Encoding, scene: &tegula::Scene) -> tegula::Result<Drawer> {
         let r = Renderer::new(options(c, encoding))?;
-        let bvh = (c.method == Method::Raytrace).then(|| tegula::Bvh::build(scene));
+        let bvh = (c.method == Method::Raytrace).then(|| {
+            let t = Instant::now();
+            let b = tegula::Bvh::build(scene);
+            eprintln!(
+                "tegula: BVH over {} triangles built in {:.1} ms",
+                scene.triangle_count(),
+                t.elapsed().as_secs_f64() * 1e3
+            );
+            b
+        });
         Ok(Drawer { r, bvh })
     }
     fn draw(

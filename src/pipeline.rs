@@ -8,17 +8,20 @@
 //! Output never depends on the thread count or the tile size: every per-pixel value is a function
 //! of the pixel's position and the triangles binned to it, visited in submission order.
 
-use crate::binning::{ChunkBins, FrontStats, TileGrid, TileRect};
+use crate::binning::{stored_id, ChunkBins, FrameTris, FrontStats, TileGrid, TileRect, STORED};
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
-use crate::gbuffer::sample_at;
+use crate::gbuffer::TriData;
 use crate::gbuffer::{GBuffer, GBufferLayout};
-use crate::limits::{self, CHUNK_LOCAL_BITS};
+use crate::limits;
 use crate::raster::{count_coverage, mark_partial, AlphaTest, TileRaster};
 use crate::raycast::Bvh;
 use crate::scene::Scene;
-use crate::setup::{setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST, FLAG_TRANSPARENT};
+use crate::setup::{
+    classify, raster_setup, setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST,
+    FLAG_TRANSPARENT,
+};
 use crate::shade::{
     shade_sample, shade_tile, tile_depth_range, FrameLights, ShadeParams, TileLights,
 };
@@ -163,7 +166,7 @@ impl TileWorker {
 /// What every tile of a frame shares.
 struct TileCtx<'a> {
     grid: TileGrid,
-    chunks: &'a [ChunkBins],
+    tris: &'a FrameTris<'a>,
     scene: &'a Scene,
     layout: GBufferLayout,
     alpha: SceneAlpha<'a>,
@@ -173,25 +176,27 @@ struct TileCtx<'a> {
     cluster: bool,
 }
 
-/// Alpha test against the materials' `map_d` cut-outs.
+/// Alpha test against the materials' `map_d` cut-outs (alpha-tested triangles are always
+/// stored in their chunk, so their attributes are at hand).
 struct SceneAlpha<'a> {
-    chunks: &'a [ChunkBins],
-    scene: &'a Scene,
+    tris: &'a FrameTris<'a>,
 }
 
 impl AlphaTest for SceneAlpha<'_> {
     fn keep(&self, id: u32, px: i32, py: i32) -> bool {
-        let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
-        let attr = &self.chunks[(id >> CHUNK_LOCAL_BITS) as usize].attrs[local as usize];
+        let Some(attr) = self.tris.attr(id) else {
+            return true;
+        };
+        let scene = self.tris.scene;
         let src = attr.src as usize;
-        let m = &self.scene.materials[self.scene.material_of(src) as usize];
-        let (Some(t), Some(tc)) = (m.alpha_map, self.scene.texcoords.as_ref()) else {
+        let m = &scene.materials[scene.material_of(src) as usize];
+        let (Some(t), Some(tc)) = (m.alpha_map, scene.texcoords.as_ref()) else {
             return true;
         };
         let (b, _) = attr.weights(px, py);
-        let [i0, i1, i2] = self.scene.triangles[src].map(|v| v as usize);
+        let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
         let uv = tc[i0] * b.x + tc[i1] * b.y + tc[i2] * b.z;
-        sample_bilinear(&self.scene.textures[t as usize], uv).w >= 0.5
+        sample_bilinear(&scene.textures[t as usize], uv).w >= 0.5
     }
 }
 
@@ -256,13 +261,19 @@ impl Renderer {
             let t3 = Instant::now();
             stats.light_time = t3 - t2;
 
-            let chunks = &self.chunks[..n_chunks];
+            let tris = FrameTris {
+                chunks: &self.chunks[..n_chunks],
+                scene,
+                verts: &self.verts,
+                vp: Viewport::new(w, h),
+                cull_back: opts.cull_back_faces,
+            };
             let ctx = TileCtx {
                 grid,
-                chunks,
+                tris: &tris,
                 scene,
                 layout,
-                alpha: SceneAlpha { chunks, scene },
+                alpha: SceneAlpha { tris: &tris },
                 params: ShadeParams {
                     scene,
                     encoding: opts.encoding,
@@ -312,12 +323,19 @@ impl Renderer {
             let t0 = Instant::now();
             self.lights.prepare(scene, camera, &grid, opts.cull_lights);
             let rays = RayFrame::new(camera, w, h);
-            let ctx = TileCtx {
-                grid,
+            let tris = FrameTris {
                 chunks: &[],
                 scene,
+                verts: &self.verts,
+                vp: Viewport::new(w, h),
+                cull_back: opts.cull_back_faces,
+            };
+            let ctx = TileCtx {
+                grid,
+                tris: &tris,
+                scene,
                 layout,
-                alpha: SceneAlpha { chunks: &[], scene },
+                alpha: SceneAlpha { tris: &tris },
                 params: ShadeParams {
                     scene,
                     encoding: opts.encoding,
@@ -371,16 +389,18 @@ impl Renderer {
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
             let (grid, n_chunks, _) = self.front(scene, camera, width, height)?;
-            let chunks = &self.chunks[..n_chunks];
+            let tris = self.frame_tris(scene, n_chunks, width, height);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<u32>> = (0..grid.count())
                 .into_par_iter()
                 .map(|tile| {
                     let rect = grid.rect(tile);
                     let mut counts = vec![0u32; size * size];
-                    for chunk in chunks {
-                        for &l in chunk.bin(tile) {
-                            count_coverage(&rect, &chunk.tris[l as usize], size, &mut counts);
+                    for (ci, chunk) in tris.chunks.iter().enumerate() {
+                        for &r in chunk.bin(tile).iter().chain(chunk.transparent_bin(tile)) {
+                            if let Some((t, _)) = tris.setup(ci, r) {
+                                count_coverage(&rect, &t, size, &mut counts);
+                            }
                         }
                     }
                     counts
@@ -416,32 +436,27 @@ impl Renderer {
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
             let (grid, n_chunks, _) = self.front(scene, camera, width, height)?;
-            let chunks = &self.chunks[..n_chunks];
+            let tris = self.frame_tris(scene, n_chunks, width, height);
             let size = grid.tile as usize;
-            let alpha = SceneAlpha { chunks, scene };
+            let alpha = SceneAlpha { tris: &tris };
             let tiles: Vec<Vec<bool>> = (0..grid.count())
                 .into_par_iter()
                 .map(|tile| {
                     let rect = grid.rect(tile);
                     let mut raster = TileRaster::new(size);
-                    for (ci, chunk) in chunks.iter().enumerate() {
-                        let base = (ci as u32) << CHUNK_LOCAL_BITS;
-                        for &l in chunk.bin(tile) {
-                            raster.draw(&rect, &chunk.tris[l as usize], base | l, &alpha);
+                    for (ci, chunk) in tris.chunks.iter().enumerate() {
+                        for &r in chunk.bin(tile) {
+                            if let Some((t, id)) = tris.setup(ci, r) {
+                                raster.draw(&rect, &t, id, &alpha);
+                            }
                         }
                     }
                     let mut mask = vec![false; size * size];
-                    for (ci, chunk) in chunks.iter().enumerate() {
-                        let base = (ci as u32) << CHUNK_LOCAL_BITS;
-                        for &l in chunk.bin(tile) {
-                            mark_partial(
-                                &rect,
-                                &chunk.tris[l as usize],
-                                base | l,
-                                &raster,
-                                tol_px * 256.0,
-                                &mut mask,
-                            );
+                    for (ci, chunk) in tris.chunks.iter().enumerate() {
+                        for &r in chunk.bin(tile) {
+                            if let Some((t, id)) = tris.setup(ci, r) {
+                                mark_partial(&rect, &t, id, &raster, tol_px * 256.0, &mut mask);
+                            }
                         }
                     }
                     mask
@@ -458,6 +473,22 @@ impl Renderer {
             }
             Ok(out)
         })
+    }
+
+    fn frame_tris<'a>(
+        &'a self,
+        scene: &'a Scene,
+        n_chunks: usize,
+        w: u32,
+        h: u32,
+    ) -> FrameTris<'a> {
+        FrameTris {
+            chunks: &self.chunks[..n_chunks],
+            scene,
+            verts: &self.verts,
+            vp: Viewport::new(w, h),
+            cull_back: self.opts.cull_back_faces,
+        }
     }
 
     /// Vertex phase and front end (clip, set-up, binning) into `self.chunks`.
@@ -643,13 +674,19 @@ fn front_end(
             continue;
         }
         let flags = mat_flags[scene.material_of(src) as usize];
+        let count = |e: Rejected, st: &mut FrontStats| match e {
+            Rejected::Degenerate => st.degenerate += 1,
+            Rejected::BackFace => st.backface += 1,
+            Rejected::NoSamples => st.no_samples += 1,
+            Rejected::NonFinite => st.nonfinite += 1,
+        };
         let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| {
             match setup_triangle(sv, vp, cull_back, src as u32, flags) {
-                Ok((ts, ta)) => chunk.push(ts, ta, grid, flags & FLAG_TRANSPARENT != 0),
-                Err(Rejected::Degenerate) => st.degenerate += 1,
-                Err(Rejected::BackFace) => st.backface += 1,
-                Err(Rejected::NoSamples) => st.no_samples += 1,
-                Err(Rejected::NonFinite) => st.nonfinite += 1,
+                Ok((ts, ta)) => {
+                    st.setup += 1;
+                    chunk.push(ts, ta, grid, flags & FLAG_TRANSPARENT != 0)
+                }
+                Err(e) => count(e, st),
             }
         };
         if o0 | o1 | o2 == 0 {
@@ -658,7 +695,22 @@ fn front_end(
                 SetupVertex::original(v.screen[i1], 1),
                 SetupVertex::original(v.screen[i2], 2),
             ];
-            emit(sv, &mut st, chunk);
+            if flags != 0 {
+                // Cut-out and transparent triangles are stored set-up.
+                emit(sv, &mut st, chunk);
+                continue;
+            }
+            match classify(sv, vp, cull_back) {
+                Ok(c) => {
+                    st.setup += 1;
+                    let ts = grid.tile as i32;
+                    let one_tile =
+                        c.bbox[0] / ts == c.bbox[2] / ts && c.bbox[1] / ts == c.bbox[3] / ts;
+                    let t = (!one_tile).then(|| raster_setup(&c, vp, 0));
+                    chunk.push_source(src as u32, c.bbox, t.as_ref(), grid);
+                }
+                Err(e) => count(e, &mut st),
+            }
         } else {
             st.clipped += 1;
             let clip64 = |i: usize| {
@@ -681,9 +733,8 @@ fn front_end(
         }
     }
     chunk.finish(grid);
-    let (setup, bins) = (chunk.stats.setup, chunk.stats.bin_entries);
+    let bins = chunk.stats.bin_entries;
     chunk.stats = st;
-    chunk.stats.setup = setup;
     chunk.stats.bin_entries = bins;
 }
 
@@ -694,18 +745,18 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     wk.raster.clear();
     match c.shading {
         Shading::Deferred => {
-            for (ci, chunk) in c.chunks.iter().enumerate() {
-                let base = (ci as u32) << CHUNK_LOCAL_BITS;
+            for (ci, chunk) in c.tris.chunks.iter().enumerate() {
                 let bin = chunk.bin(tile);
-                for (k, &l) in bin.iter().enumerate() {
+                for (k, &r) in bin.iter().enumerate() {
                     if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
-                        prefetch(&chunk.tris[ahead as usize]);
+                        c.tris.prefetch(ci, ahead);
                     }
-                    wk.raster
-                        .draw(&rect, &chunk.tris[l as usize], base | l, &c.alpha);
+                    if let Some((t, id)) = c.tris.setup(ci, r) {
+                        wk.raster.draw(&rect, &t, id, &c.alpha);
+                    }
                 }
             }
-            wk.gbuf.fill(c.layout, &rect, &wk.raster, c.chunks, c.scene);
+            wk.gbuf.fill(c.layout, &rect, &wk.raster, c.tris, c.scene);
             deferred_shade(wk, c, tile);
         }
         Shading::Forward => {
@@ -713,20 +764,19 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
             wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
             wk.color.fill([0.0; 4]);
             let size = wk.raster.size();
-            for (ci, chunk) in c.chunks.iter().enumerate() {
-                let base = (ci as u32) << CHUNK_LOCAL_BITS;
-                for &l in chunk.bin(tile) {
-                    let attr = &chunk.attrs[l as usize];
+            for (ci, chunk) in c.tris.chunks.iter().enumerate() {
+                for &r in chunk.bin(tile) {
+                    let Some((t, id)) = c.tris.setup(ci, r) else {
+                        continue;
+                    };
+                    let Some(attr) = c.tris.attr(id) else {
+                        continue;
+                    };
+                    let data = TriData::new(c.scene, c.layout, attr.src as usize);
                     let (color, lights) = (&mut wk.color, &wk.lights);
-                    wk.raster.draw_each(
-                        &rect,
-                        &chunk.tris[l as usize],
-                        base | l,
-                        &c.alpha,
-                        |x, y| {
-                            color[y * size + x] = shade_fragment(c, lights, attr, &rect, x, y);
-                        },
-                    );
+                    wk.raster.draw_each(&rect, &t, id, &c.alpha, |x, y| {
+                        color[y * size + x] = shade_fragment(c, lights, &attr, &data, &rect, x, y);
+                    });
                 }
             }
         }
@@ -739,17 +789,20 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
 /// scattered through the chunk's array, and each costs a cache miss otherwise.
 const PREFETCH_AHEAD: usize = 4;
 
-/// Asks the CPU to start loading a set-up triangle into the cache.
+/// Asks the CPU to start loading `len` bytes at `t` into the cache.
 #[inline(always)]
-fn prefetch(t: &crate::setup::TriSetup) {
+pub(crate) fn prefetch<T>(t: &T) {
     #[cfg(target_arch = "x86_64")]
     // SAFETY: a prefetch is only a hint; it never faults and reads nothing into the program,
-    // and the pointer comes from a live reference.
+    // and the pointer comes from a live reference (the second line may lie past the object,
+    // which a prefetch also permits).
     unsafe {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        let p = t as *const _ as *const i8;
+        let p = t as *const T as *const i8;
         _mm_prefetch::<_MM_HINT_T0>(p);
-        _mm_prefetch::<_MM_HINT_T0>(p.add(64));
+        if std::mem::size_of::<T>() > 64 {
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64));
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = t;
@@ -761,13 +814,14 @@ fn shade_fragment(
     c: &TileCtx<'_>,
     lights: &TileLights,
     attr: &crate::setup::TriAttr,
+    data: &TriData<'_>,
     rect: &TileRect,
     x: usize,
     y: usize,
 ) -> [f32; 4] {
     let (px, py) = (rect.x0 + x as i32, rect.y0 + y as i32);
     let (b, w) = attr.weights(px, py);
-    let s = sample_at(c.scene, c.layout, attr.src as usize, b, w);
+    let s = data.sample(b, w);
     let list = if c.layout.view_depth {
         lights.for_depth(w)
     } else {
@@ -812,8 +866,9 @@ fn deferred_shade(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize) {
 /// per fragment and blended `α·src + (1 − α)·dst` in linear colour.
 fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
     wk.transparent.clear();
-    for (ci, chunk) in c.chunks.iter().enumerate() {
-        for &l in chunk.transparent_bin(tile) {
+    for (ci, chunk) in c.tris.chunks.iter().enumerate() {
+        for &r in chunk.transparent_bin(tile) {
+            let l = r & !STORED;
             wk.transparent
                 .push((chunk.attrs[l as usize].depth_key, ci as u32, l));
         }
@@ -828,14 +883,15 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
     let size = wk.raster.size();
     let bg = c.params.background.map(|b| c.params.encoding.decode(b));
     for &(_, ci, l) in &wk.transparent {
-        let chunk = &c.chunks[ci as usize];
+        let chunk = &c.tris.chunks[ci as usize];
         let attr = &chunk.attrs[l as usize];
         let opacity = c.scene.materials[c.scene.material_of(attr.src as usize) as usize].opacity;
-        let id = (ci << CHUNK_LOCAL_BITS) | l;
+        let id = stored_id(ci as usize, l);
+        let data = TriData::new(c.scene, c.layout, attr.src as usize);
         let (color, lights) = (&mut wk.color, &wk.lights);
         wk.raster
             .test_each(rect, &chunk.tris[l as usize], id, &c.alpha, |x, y, _| {
-                let src = shade_fragment(c, lights, attr, rect, x, y);
+                let src = shade_fragment(c, lights, attr, &data, rect, x, y);
                 let dst = &mut color[y * size + x];
                 let under = if dst[3] > 0.0 {
                     [dst[0], dst[1], dst[2]]

@@ -201,15 +201,28 @@ fn ceil_div(a: i32, b: i32) -> i32 {
     -(-a).div_euclid(b)
 }
 
-/// Sets up one triangle for a viewport. `cull_back` drops back-facing triangles.
+/// A triangle that passed [`classify`]: oriented (positive area), with its pixel box.
+#[derive(Clone, Copy, Debug)]
+pub struct Classified {
+    /// The corners, re-ordered so the signed area is positive.
+    pub v: [SetupVertex; 3],
+    /// Twice the area in sub-pixel² units (> 0).
+    pub area: i64,
+    /// Front-facing (counter-clockwise on screen as submitted).
+    pub front: bool,
+    /// Inclusive pixel box `[x0, y0, x1, y1]` on the target, never empty.
+    pub bbox: [i32; 4],
+}
+
+/// The cheap part of set-up: area, orientation, culling and the pixel box. Everything the
+/// front end needs to reject a triangle or bin a small one; [`raster_setup`] and
+/// [`attr_setup`] finish the job (in the tile, for triangles that are binned by reference).
 #[inline]
-pub fn setup_triangle(
+pub fn classify(
     v: [SetupVertex; 3],
     vp: &Viewport,
     cull_back: bool,
-    src: u32,
-    flags: u32,
-) -> Result<(TriSetup, TriAttr), Rejected> {
+) -> Result<Classified, Rejected> {
     let [v0, mut v1, mut v2] = v;
     let area = (v1.s.x as i64 - v0.s.x as i64) * (v2.s.y as i64 - v0.s.y as i64)
         - (v2.s.x as i64 - v0.s.x as i64) * (v1.s.y as i64 - v0.s.y as i64);
@@ -227,7 +240,6 @@ pub fn setup_triangle(
     } else {
         area
     };
-
     // Pixel box: pixels whose centre lies in the snapped vertices' box.
     let one = SUBPIXEL_ONE;
     let half = one / 2;
@@ -246,12 +258,56 @@ pub fn setup_triangle(
     if !(finite(&v0.s) && finite(&v1.s) && finite(&v2.s)) {
         return Err(Rejected::NonFinite);
     }
+    Ok(Classified {
+        v: [v0, v1, v2],
+        area,
+        front,
+        bbox: [x0, y0, x1, y1],
+    })
+}
 
-    // Edges with the top-left bias folded into the constant.
+/// Linear functions of the pixel position through the three corners' values.
+struct Planes {
+    e1x: f32,
+    e1y: f32,
+    e2x: f32,
+    e2y: f32,
+    inv_area: f32,
+}
+
+impl Planes {
+    fn new(c: &Classified) -> Planes {
+        let inv_one = 1.0 / SUBPIXEL_ONE as f32;
+        let [v0, v1, v2] = c.v;
+        Planes {
+            e1x: (v1.s.x - v0.s.x) as f32 * inv_one,
+            e1y: (v1.s.y - v0.s.y) as f32 * inv_one,
+            e2x: (v2.s.x - v0.s.x) as f32 * inv_one,
+            e2y: (v2.s.y - v0.s.y) as f32 * inv_one,
+            inv_area: (SUBPIXEL_ONE as f32 * SUBPIXEL_ONE as f32) / c.area as f32,
+        }
+    }
+    #[inline]
+    fn plane(&self, f0: f32, f1: f32, f2: f32) -> Plane {
+        let (d1, d2) = (f1 - f0, f2 - f0);
+        Plane {
+            c: f0,
+            dx: (d1 * self.e2y - d2 * self.e1y) * self.inv_area,
+            dy: (d2 * self.e1x - d1 * self.e2x) * self.inv_area,
+        }
+    }
+}
+
+/// The rasterizer's part of set-up: edge equations with the fill-rule bias, the depth plane.
+#[inline]
+pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
+    let one = SUBPIXEL_ONE;
+    let half = one / 2;
+    let [v0, v1, v2] = c.v;
     let verts = [v0.s, v1.s, v2.s];
     let mut t = TriSetup {
-        bbox: [x0, y0, x1, y1],
-        flags: flags | if front { FLAG_FRONT } else { 0 },
+        bbox: c.bbox,
+        flags: flags | if c.front { FLAG_FRONT } else { 0 },
         ..TriSetup::default()
     };
     let ox = (half - vp.cx * one) as i64;
@@ -267,40 +323,49 @@ pub fn setup_triangle(
         t.b[k] = dx as i32;
         t.k0[k] = kconst;
     }
-
     // Planes relative to vertex 0, in pixels from pixel-centre coordinates: pixel px's centre is
     // at x = px + 0.5, and vertex 0 at cx + X0/256, so fx = px - (cx + X0/256 - 0.5). Both terms
     // are exact in f32 for the guard band's range.
     let inv_one = 1.0 / one as f32;
     t.x_ref = vp.cx as f32 + v0.s.x as f32 * inv_one - 0.5;
     t.y_ref = vp.cy as f32 + v0.s.y as f32 * inv_one - 0.5;
-    let e1x = (v1.s.x - v0.s.x) as f32 * inv_one;
-    let e1y = (v1.s.y - v0.s.y) as f32 * inv_one;
-    let e2x = (v2.s.x - v0.s.x) as f32 * inv_one;
-    let e2y = (v2.s.y - v0.s.y) as f32 * inv_one;
-    let inv_area = (one as f32 * one as f32) / area as f32;
-    let plane = |f0: f32, f1: f32, f2: f32| {
-        let (d1, d2) = (f1 - f0, f2 - f0);
-        Plane {
-            c: f0,
-            dx: (d1 * e2y - d2 * e1y) * inv_area,
-            dy: (d2 * e1x - d1 * e2x) * inv_area,
-        }
-    };
-    t.z = plane(v0.s.z, v1.s.z, v2.s.z);
+    t.z = Planes::new(c).plane(v0.s.z, v1.s.z, v2.s.z);
     t.zmin = v0.s.z.min(v1.s.z).min(v2.s.z);
     t.zmax = v0.s.z.max(v1.s.z).max(v2.s.z);
+    t
+}
+
+/// The g-buffer's part of set-up: perspective planes of the source corners' weights.
+#[inline]
+pub fn attr_setup(c: &Classified, t: &TriSetup, src: u32) -> TriAttr {
+    let [v0, v1, v2] = c.v;
+    let p = Planes::new(c);
     let (w0, w1, w2) = (v0.s.inv_w, v1.s.inv_w, v2.s.inv_w);
-    let attr = TriAttr {
+    TriAttr {
         src,
-        w: plane(w0, w1, w2),
-        b1: plane(v0.bary.y * w0, v1.bary.y * w1, v2.bary.y * w2),
-        b2: plane(v0.bary.z * w0, v1.bary.z * w1, v2.bary.z * w2),
+        w: p.plane(w0, w1, w2),
+        b1: p.plane(v0.bary.y * w0, v1.bary.y * w1, v2.bary.y * w2),
+        b2: p.plane(v0.bary.z * w0, v1.bary.z * w1, v2.bary.z * w2),
         x_ref: t.x_ref,
         y_ref: t.y_ref,
         depth_key: (1.0 / w0 + 1.0 / w1 + 1.0 / w2) / 3.0,
-    };
-    Ok((t, attr))
+    }
+}
+
+/// Sets up one triangle completely: [`classify`], [`raster_setup`] and [`attr_setup`].
+/// `cull_back` drops back-facing triangles.
+#[inline]
+pub fn setup_triangle(
+    v: [SetupVertex; 3],
+    vp: &Viewport,
+    cull_back: bool,
+    src: u32,
+    flags: u32,
+) -> Result<(TriSetup, TriAttr), Rejected> {
+    let c = classify(v, vp, cull_back)?;
+    let t = raster_setup(&c, vp, flags);
+    let a = attr_setup(&c, &t, src);
+    Ok((t, a))
 }
 
 #[cfg(test)]

@@ -94,17 +94,31 @@ pub fn encode_linear4(v: [f32; 4]) -> [u8; 4] {
 pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
     let lut = srgb_to_linear_table();
     let uv = if uv.is_finite() { uv } else { Vec2::ZERO };
-    // Texel centres at half-integers; fract() first keeps huge coordinates in range.
-    let x = uv.x.rem_euclid(1.0) * t.width as f32 - 0.5;
-    let y = (1.0 - uv.y.rem_euclid(1.0)) * t.height as f32 - 0.5;
+    let (w, h) = (t.width as i64, t.height as i64);
+    // Texel centres at half-integers. `x - floor(x)` keeps huge coordinates in range (it may
+    // round up to exactly 1, which the wrap below absorbs).
+    let fu = uv.x - uv.x.floor();
+    let fv = uv.y - uv.y.floor();
+    let x = fu * t.width as f32 - 0.5;
+    let y = (1.0 - fv) * t.height as f32 - 0.5;
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
-    let wrap = |i: f32, n: u32| (i as i64).rem_euclid(n as i64) as usize;
-    let (xa, xb) = (wrap(x0, t.width), wrap(x0 + 1.0, t.width));
-    let (ya, yb) = (wrap(y0, t.height), wrap(y0 + 1.0, t.height));
-    let w = t.width as usize;
+    let wrap = |i: i64, n: i64| {
+        if i < 0 {
+            i + n
+        } else if i >= n {
+            i - n
+        } else {
+            i
+        }
+        .clamp(0, n - 1) as usize
+    };
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    let (xa, xb) = (wrap(xi, w), wrap(xi + 1, w));
+    let (ya, yb) = (wrap(yi, h), wrap(yi + 1, h));
+    let wu = t.width as usize;
     let fetch = |x: usize, y: usize| {
-        let p = t.texels[y * w + x];
+        let p = t.texels[y * wu + x];
         Vec4::new(
             lut[p[0] as usize],
             lut[p[1] as usize],
