@@ -20,6 +20,7 @@ use crate::setup::TriAttr;
 use crate::shade::Sample;
 use crate::texture::sample_bilinear;
 use glam::{Vec2, Vec3};
+use wide::CmpEq;
 
 /// Which optional channels a frame's g-buffer has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -141,7 +142,28 @@ impl GBuffer {
         let mut attr: Option<(TriAttr, TriData<'_>)> = None;
         for y in 0..rect.h as usize {
             for gx in 0..(rect.w as usize).div_ceil(crate::raster::LANES) {
-                let ids = raster.vis[y * gpr + gx].to_array();
+                let group = raster.vis[y * gpr + gx];
+                let ids = group.to_array();
+                let first = ids[0] as u32;
+                // Eight pixels of one triangle (or none): skip, or eight-wide stores when flat.
+                if group.cmp_eq(wide::i32x8::splat(ids[0])).all() && gx * 8 + 8 <= rect.w as usize {
+                    if first == NO_TRIANGLE {
+                        continue;
+                    }
+                    if flat {
+                        if first != last {
+                            last = first;
+                            attr = tris
+                                .attr(first)
+                                .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
+                            cached = attr.as_ref().map(|(_, d)| d.sample(Vec3::ZERO, 0.0));
+                        }
+                        if let Some(c) = &cached {
+                            self.store8(y * s + gx * 8, c);
+                        }
+                        continue;
+                    }
+                }
                 for (l, &id) in ids.iter().enumerate() {
                     let x = gx * crate::raster::LANES + l;
                     let id = id as u32;
@@ -167,6 +189,29 @@ impl GBuffer {
                         self.store(i, &d.sample(b, w));
                     }
                 }
+            }
+        }
+    }
+
+    /// [`GBuffer::store`] of one sample to 8 consecutive pixels.
+    #[inline]
+    fn store8(&mut self, i: usize, s: &Sample) {
+        use crate::shade::store8;
+        let layout = self.layout;
+        for k in 0..3 {
+            store8(&mut self.normal[k], i, [s.normal[k]; 8]);
+        }
+        if layout.material {
+            if let Some(m) = self.material.get_mut(i..i + 8) {
+                m.fill(s.material as u16);
+            }
+        }
+        if layout.view_depth {
+            store8(&mut self.view_depth, i, [s.view_depth; 8]);
+        }
+        if layout.albedo {
+            for k in 0..3 {
+                store8(&mut self.albedo[k], i, [s.albedo[k]; 8]);
             }
         }
     }

@@ -23,10 +23,10 @@ use crate::setup::{
     FLAG_TRANSPARENT,
 };
 use crate::shade::{
-    shade_sample, shade_tile, tile_depth_range, FrameLights, ShadeParams, TileLights,
+    shade_sample, shade_tile, tile_depth_range, FrameLights, ShadeParams, TileColor, TileLights,
 };
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
-use crate::texture::{encode_linear4, sample_bilinear, Encoding};
+use crate::texture::{encode_linear8, sample_bilinear, Encoding};
 use crate::vertex::{transform, transform64, Vertices, Viewport, OUT_NONFINITE};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -145,8 +145,8 @@ impl std::fmt::Debug for Renderer {
 struct TileWorker {
     raster: TileRaster,
     gbuf: GBuffer,
-    /// Linear colour, alpha 1 where something was drawn.
-    color: Vec<[f32; 4]>,
+    /// Linear colour, coverage 1 where something was drawn.
+    color: TileColor,
     lights: TileLights,
     transparent: Vec<(f32, u32, u32)>,
 }
@@ -156,7 +156,7 @@ impl TileWorker {
         TileWorker {
             raster: TileRaster::new(size),
             gbuf: GBuffer::new(size),
-            color: vec![[0.0; 4]; size * size],
+            color: TileColor::new(size),
             lights: TileLights::default(),
             transparent: Vec::new(),
         }
@@ -762,7 +762,7 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
         Shading::Forward => {
             // Every binned light: the depth range is unknown until the tile is drawn.
             wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
-            wk.color.fill([0.0; 4]);
+            wk.color.clear();
             let size = wk.raster.size();
             for (ci, chunk) in c.tris.chunks.iter().enumerate() {
                 for &r in chunk.bin(tile) {
@@ -775,7 +775,10 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
                     let data = TriData::new(c.scene, c.layout, attr.src as usize);
                     let (color, lights) = (&mut wk.color, &wk.lights);
                     wk.raster.draw_each(&rect, &t, id, &c.alpha, |x, y| {
-                        color[y * size + x] = shade_fragment(c, lights, &attr, &data, &rect, x, y);
+                        color.set(
+                            y * size + x,
+                            shade_fragment(c, lights, &attr, &data, &rect, x, y),
+                        );
                     });
                 }
             }
@@ -892,16 +895,18 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
         wk.raster
             .test_each(rect, &chunk.tris[l as usize], id, &c.alpha, |x, y, _| {
                 let src = shade_fragment(c, lights, attr, &data, rect, x, y);
-                let dst = &mut color[y * size + x];
+                let i = y * size + x;
+                let dst = color.get(i);
                 let under = if dst[3] > 0.0 {
                     [dst[0], dst[1], dst[2]]
                 } else {
                     [bg[0], bg[1], bg[2]]
                 };
+                let mut out = [0.0, 0.0, 0.0, 1.0];
                 for k in 0..3 {
-                    dst[k] = opacity * src[k] + (1.0 - opacity) * under[k];
+                    out[k] = opacity * src[k] + (1.0 - opacity) * under[k];
                 }
-                dst[3] = 1.0;
+                color.set(i, out);
             });
     }
 }
@@ -910,19 +915,42 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
 fn resolve(wk: &mut TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>) {
     let size = c.grid.tile as usize;
     let bg = c.params.background;
+    let enc = c.params.encoding;
+    let [r, g, b, a] = &wk.color.planes;
     for (y, row) in tt.color.iter_mut().enumerate() {
-        let src = &wk.color[y * size..y * size + row.len()];
-        // One loop per encoding, so the linear one vectorizes.
-        match c.params.encoding {
+        let o = y * size;
+        match enc {
+            // 8 pixels at a time: the vector form of `Encoding::encode` (`encode_linear8`).
             Encoding::Linear => {
-                for (px, v) in row.iter_mut().zip(src) {
-                    *px = if v[3] > 0.0 { encode_linear4(*v) } else { bg };
+                let full = row.len() / 8 * 8;
+                let (body, tail) = row.split_at_mut(full);
+                for (k, px) in body.chunks_exact_mut(8).enumerate() {
+                    let i = o + k * 8;
+                    if let Ok(px) = <&mut [[u8; 4]; 8]>::try_from(px) {
+                        *px = encode_linear8(
+                            &r[i..i + 8],
+                            &g[i..i + 8],
+                            &b[i..i + 8],
+                            &a[i..i + 8],
+                            bg,
+                        );
+                    }
+                }
+                if !tail.is_empty() {
+                    // The tile buffers are a multiple of 8 wide, so the last group is whole.
+                    let i = o + full;
+                    let v =
+                        encode_linear8(&r[i..i + 8], &g[i..i + 8], &b[i..i + 8], &a[i..i + 8], bg);
+                    for (px, v) in tail.iter_mut().zip(v) {
+                        *px = v;
+                    }
                 }
             }
             enc => {
-                for (px, v) in row.iter_mut().zip(src) {
-                    *px = if v[3] > 0.0 {
-                        [enc.encode(v[0]), enc.encode(v[1]), enc.encode(v[2]), 255]
+                for (x, px) in row.iter_mut().enumerate() {
+                    let i = o + x;
+                    *px = if a[i] > 0.0 {
+                        [enc.encode(r[i]), enc.encode(g[i]), enc.encode(b[i]), 255]
                     } else {
                         bg
                     };

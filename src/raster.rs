@@ -110,6 +110,36 @@ impl TileRaster {
         if r.w as usize > self.size || r.h as usize > self.size {
             return; // a rectangle of another grid: nothing of it is ours
         }
+        let bx0 = t.bbox[0].max(r.x0);
+        let by0 = t.bbox[1].max(r.y0);
+        let bx1 = t.bbox[2].min(r.x0 + r.w - 1);
+        let by1 = t.bbox[3].min(r.y0 + r.h - 1);
+        if bx0 > bx1 || by0 > by1 {
+            return;
+        }
+        // A box of at most 2×2 pixels (most triangles of a big mesh): test the samples one by
+        // one. The same integer edges and the same depth arithmetic as the 8-wide walk, so the
+        // same result.
+        if (bx1 - bx0) <= 1 && (by1 - by0) <= 1 && t.flags & FLAG_ALPHA_TEST == 0 {
+            let size = self.size;
+            for py in by0..=by1 {
+                for px in bx0..=bx1 {
+                    if (0..3).any(|k| t.edge_at(k, px, py) < 0) {
+                        continue;
+                    }
+                    let z = t.depth_at(px, py);
+                    let (x, y) = ((px - r.x0) as usize, (py - r.y0) as usize);
+                    let i = y * size + x;
+                    let d = &mut self.depth[i / LANES].as_array_mut()[i % LANES];
+                    if z < *d {
+                        *d = z;
+                        self.vis[i / LANES].as_array_mut()[i % LANES] = id as i32;
+                        on_pass(x, y);
+                    }
+                }
+            }
+            return;
+        }
         let id_v = i32x8::splat(id as i32);
         let gpr = self.size / LANES;
         let (depth, vis) = (&mut self.depth, &mut self.vis);

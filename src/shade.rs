@@ -18,6 +18,58 @@ use crate::scene::{Material, Scene};
 use crate::texture::Encoding;
 use glam::{Mat4, Vec3};
 
+/// A tile's linear colour, one plane per channel (SoA, so shading and resolve run 8 pixels at a
+/// time); `a` is 1 where something was drawn and 0 where the background shows.
+#[derive(Clone, Debug, Default)]
+pub struct TileColor {
+    /// Red, green, blue and coverage planes, `size × size` each, row-major.
+    pub planes: [Vec<f32>; 4],
+}
+
+impl TileColor {
+    /// Planes for tiles of `size` pixels.
+    pub fn new(size: usize) -> TileColor {
+        TileColor {
+            planes: std::array::from_fn(|_| vec![0.0; size * size]),
+        }
+    }
+    /// Clears to "nothing drawn".
+    pub fn clear(&mut self) {
+        for p in &mut self.planes {
+            p.fill(0.0);
+        }
+    }
+    /// Pixel `i` as `[r, g, b, covered]`.
+    #[inline]
+    pub fn get(&self, i: usize) -> [f32; 4] {
+        [
+            self.planes[0][i],
+            self.planes[1][i],
+            self.planes[2][i],
+            self.planes[3][i],
+        ]
+    }
+    /// Sets pixel `i`.
+    #[inline]
+    pub fn set(&mut self, i: usize, v: [f32; 4]) {
+        for (p, v) in self.planes.iter_mut().zip(v) {
+            p[i] = v;
+        }
+    }
+}
+
+/// Writes 8 consecutive values as one store (a slice `copy_from_slice` of this size becomes a
+/// `memmove` call).
+#[inline(always)]
+pub fn store8(v: &mut [f32], i: usize, x: [f32; 8]) {
+    if let Some(d) = v
+        .get_mut(i..i + 8)
+        .and_then(|s| <&mut [f32; 8]>::try_from(s).ok())
+    {
+        *d = x;
+    }
+}
+
 /// A point light as the shader needs it.
 #[derive(Clone, Copy, Debug)]
 struct PointView {
@@ -345,7 +397,7 @@ pub fn shade_tile(
     raster: &TileRaster,
     g: &GBuffer,
     size: usize,
-    out: &mut [[f32; 4]],
+    out: &mut TileColor,
 ) {
     let layout = g.layout;
     let scene = p.scene;
@@ -358,7 +410,7 @@ pub fn shade_tile(
         for x in 0..rect.w as usize {
             let i = y * size + x;
             if raster.vis_at(x, y) == NO_TRIANGLE {
-                out[i] = [0.0; 4];
+                out.set(i, [0.0; 4]);
                 continue;
             }
             let material = if layout.material {
@@ -388,7 +440,7 @@ pub fn shade_tile(
             };
             let (px, py) = ((rect.x0 as usize + x) as f32, (rect.y0 as usize + y) as f32);
             let c = shade_sample(scene, lights, list, &s, px, py, layout.view_depth);
-            out[i] = [c.x, c.y, c.z, 1.0];
+            out.set(i, [c.x, c.y, c.z, 1.0]);
         }
     }
 }
@@ -403,7 +455,7 @@ fn shade_tile_directional(
     raster: &TileRaster,
     g: &GBuffer,
     size: usize,
-    out: &mut [[f32; 4]],
+    out: &mut TileColor,
 ) {
     use wide::{f32x8, i32x8, CmpEq};
     let layout = g.layout;
@@ -429,7 +481,9 @@ fn shade_tile_directional(
             let vis = raster.vis[y * gpr + gx];
             let empty = vis.cmp_eq(i32x8::splat(NO_TRIANGLE as i32));
             if empty.all() {
-                out[i..i + 8].fill([0.0; 4]);
+                for p in &mut out.planes {
+                    store8(p, i, [0.0; 8]);
+                }
                 continue;
             }
             let n = [
@@ -452,8 +506,13 @@ fn shade_tile_directional(
                     load(&g.albedo[2], i),
                 ]
             } else if layout.material {
-                let d: [Vec3; 8] =
-                    std::array::from_fn(|l| scene.materials[g.material[i + l] as usize].diffuse);
+                // Empty lanes hold stale ids; `get` keeps them harmless.
+                let d: [Vec3; 8] = std::array::from_fn(|l| {
+                    scene
+                        .materials
+                        .get(g.material[i + l] as usize)
+                        .map_or(Vec3::ZERO, |m| m.diffuse)
+                });
                 [0, 1, 2].map(|k| f32x8::new(d.map(|v| v[k])))
             } else {
                 m0.diffuse.to_array().map(f32x8::splat)
@@ -461,27 +520,25 @@ fn shade_tile_directional(
             for k in 0..3 {
                 albedo[k] *= diffuse[k];
             }
-            let (r, gg, b) = (
-                albedo[0].to_array(),
-                albedo[1].to_array(),
-                albedo[2].to_array(),
-            );
-            let e = empty.to_array();
-            for l in 0..8 {
-                out[i + l] = if e[l] != 0 {
-                    [0.0; 4]
-                } else if any_emissive {
+            if any_emissive {
+                let em: [Vec3; 8] = std::array::from_fn(|l| {
                     let m = if layout.material {
                         g.material[i + l] as usize
                     } else {
                         0
                     };
-                    let em = scene.materials[m].emissive;
-                    [em.x + r[l], em.y + gg[l], em.z + b[l], 1.0]
-                } else {
-                    [r[l], gg[l], b[l], 1.0]
-                };
+                    scene.materials.get(m).map_or(Vec3::ZERO, |m| m.emissive)
+                });
+                for k in 0..3 {
+                    albedo[k] = f32x8::new(em.map(|v| v[k])) + albedo[k];
+                }
             }
+            // Background lanes: colour 0, coverage 0.
+            let keep: f32x8 = bytemuck::cast(!empty);
+            for k in 0..3 {
+                store8(&mut out.planes[k], i, (albedo[k] & keep).to_array());
+            }
+            store8(&mut out.planes[3], i, (f32x8::ONE & keep).to_array());
         }
     }
 }

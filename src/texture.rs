@@ -76,17 +76,23 @@ impl Encoding {
     }
 }
 
-/// [`Encoding::Linear`]'s `encode` of three channels at once, alpha set to 255: the same bytes,
-/// four lanes at a time (`0.max(c)` maps NaN to 0 as `clamp` + `as u8` do, truncating
-/// `c·255 + 0.5` is its rounding).
+/// [`Encoding::Linear`]'s `encode` of 8 pixels from colour planes at once: RGBA8 with alpha
+/// 255 where `a > 0`, `bg` elsewhere. The same bytes as the scalar encoder (`0.max(c)` maps NaN
+/// to 0 as `clamp` + `as u8` do, truncating `c·255 + 0.5` is its rounding).
 #[inline]
-pub fn encode_linear4(v: [f32; 4]) -> [u8; 4] {
-    use wide::f32x4;
-    let c = f32x4::new(v);
-    let e = (f32x4::ZERO.max(c).min(f32x4::ONE) * f32x4::splat(255.0) + f32x4::splat(0.5))
-        .trunc_int()
+pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -> [[u8; 4]; 8] {
+    use wide::{f32x8, i32x8, CmpGt};
+    let load = |v: &[f32]| f32x8::new(v.try_into().unwrap_or([0.0; 8]));
+    let e = |c: f32x8| {
+        (f32x8::ZERO.max(c).min(f32x8::ONE) * f32x8::splat(255.0) + f32x8::splat(0.5)).trunc_int()
+    };
+    let packed: i32x8 =
+        e(load(r)) | (e(load(g)) << 8) | (e(load(b)) << 16) | i32x8::splat(255 << 24);
+    let covered: i32x8 = bytemuck::cast(load(a).cmp_gt(f32x8::ZERO));
+    let out = covered
+        .blend(packed, i32x8::splat(u32::from_le_bytes(bg) as i32))
         .to_array();
-    [e[0] as u8, e[1] as u8, e[2] as u8, 255]
+    out.map(|v| (v as u32).to_le_bytes())
 }
 
 /// Bilinear sample with wrap-around addressing at OBJ texture coordinates (`v = 0` is the
@@ -148,7 +154,7 @@ mod tests {
     }
 
     #[test]
-    fn four_lane_linear_encoding_matches_the_scalar_one() {
+    fn eight_lane_linear_encoding_matches_the_scalar_one() {
         let mut vals = vec![
             f32::NAN,
             f32::INFINITY,
@@ -165,20 +171,24 @@ mod tests {
             let c = i as f32 / 2550.0;
             vals.extend([c, c.next_up(), c.next_down(), (i as f32 + 0.5) / 255.0]);
         }
-        for w in vals.chunks(3) {
-            let v = [
-                w[0],
-                *w.get(1).unwrap_or(&0.0),
-                *w.get(2).unwrap_or(&0.0),
-                1.0,
-            ];
-            let want = [
-                Encoding::Linear.encode(v[0]),
-                Encoding::Linear.encode(v[1]),
-                Encoding::Linear.encode(v[2]),
-                255,
-            ];
-            assert_eq!(encode_linear4(v), want, "{v:?}");
+        vals.resize(vals.len().next_multiple_of(24), 0.5);
+        let bg = [1, 2, 3, 4];
+        for (k, w) in vals.chunks(24).enumerate() {
+            let a: Vec<f32> = (0..8).map(|l| ((l + k) % 3) as f32 * 0.5).collect();
+            let got = encode_linear8(&w[0..8], &w[8..16], &w[16..24], &a, bg);
+            for l in 0..8 {
+                let want = if a[l] > 0.0 {
+                    [
+                        Encoding::Linear.encode(w[l]),
+                        Encoding::Linear.encode(w[8 + l]),
+                        Encoding::Linear.encode(w[16 + l]),
+                        255,
+                    ]
+                } else {
+                    bg
+                };
+                assert_eq!(got[l], want, "{} {} {}", w[l], w[8 + l], w[16 + l]);
+            }
         }
     }
 
