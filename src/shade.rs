@@ -535,8 +535,8 @@ fn shade_tile_directional(
             }
             // Background lanes: colour 0, coverage 0.
             let keep: f32x8 = bytemuck::cast(!empty);
-            for k in 0..3 {
-                store8(&mut out.planes[k], i, (albedo[k] & keep).to_array());
+            for (plane, a) in out.planes.iter_mut().zip(albedo) {
+                store8(plane, i, (a & keep).to_array());
             }
             store8(&mut out.planes[3], i, (f32x8::ONE & keep).to_array());
         }
