@@ -9,7 +9,7 @@
 
 use crate::limits::CHUNK_LOCAL_BITS;
 use crate::scene::Scene;
-use crate::setup::{attr_setup, classify, raster_setup, SetupVertex, TriAttr, TriSetup};
+use crate::setup::{attr_from_corners, classify, raster_setup, SetupVertex, TriAttr, TriSetup};
 use crate::vertex::{Vertices, Viewport};
 
 /// The screen's division into square tiles.
@@ -309,9 +309,9 @@ impl FrameTris<'_> {
             let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
             self.chunks.get(chunk)?.attrs.get(local as usize).copied()
         } else {
-            let c = self.classify_source(id)?;
-            let t = raster_setup(&c, &self.vp, 0);
-            Some(attr_setup(&c, &t, id))
+            let t = self.scene.triangles.get(id as usize)?;
+            let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
+            attr_from_corners(sv, &self.vp, id)
         }
     }
 }

@@ -352,6 +352,36 @@ pub fn attr_setup(c: &Classified, t: &TriSetup, src: u32) -> TriAttr {
     }
 }
 
+/// [`attr_setup`] straight from the corners, for a triangle that already passed [`classify`]:
+/// orientation and the planes only, the same values (the g-buffer pass calls this once per
+/// visible triangle of a tile).
+#[inline]
+pub fn attr_from_corners(v: [SetupVertex; 3], vp: &Viewport, src: u32) -> Option<TriAttr> {
+    let [v0, mut v1, mut v2] = v;
+    let area = (v1.s.x as i64 - v0.s.x as i64) * (v2.s.y as i64 - v0.s.y as i64)
+        - (v2.s.x as i64 - v0.s.x as i64) * (v1.s.y as i64 - v0.s.y as i64);
+    if area == 0 {
+        return None;
+    }
+    let front = area < 0;
+    if front {
+        std::mem::swap(&mut v1, &mut v2);
+    }
+    let c = Classified {
+        v: [v0, v1, v2],
+        area: area.abs(),
+        front,
+        bbox: [0; 4],
+    };
+    let inv_one = 1.0 / SUBPIXEL_ONE as f32;
+    let t = TriSetup {
+        x_ref: vp.cx as f32 + v0.s.x as f32 * inv_one - 0.5,
+        y_ref: vp.cy as f32 + v0.s.y as f32 * inv_one - 0.5,
+        ..TriSetup::default()
+    };
+    Some(attr_setup(&c, &t, src))
+}
+
 /// Sets up one triangle completely: [`classify`], [`raster_setup`] and [`attr_setup`].
 /// `cull_back` drops back-facing triangles.
 #[inline]
@@ -464,6 +494,19 @@ mod tests {
             setup_triangle(tiny, &vp, false, 0, 0),
             Err(Rejected::NoSamples)
         );
+    }
+
+    #[test]
+    fn attributes_from_corners_equal_the_full_setup() {
+        let vp = Viewport::new(64, 48);
+        for p in [
+            [(3.3, 2.1), (40.7, 9.9), (12.2, 44.0)],
+            [(3.3, 2.1), (12.2, 44.0), (40.7, 9.9)],
+        ] {
+            let v = tri(p, &vp);
+            let (_, full) = setup_triangle(v, &vp, false, 9, 0).unwrap();
+            assert_eq!(attr_from_corners(v, &vp, 9), Some(full));
+        }
     }
 
     #[test]
