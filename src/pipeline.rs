@@ -742,6 +742,18 @@ fn front_end(
 fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     let tile = tt.index;
     let rect = c.grid.rect(tile);
+    // Nothing binned here: the background, written straight to the target.
+    if c.tris.chunks.iter().all(|ch| ch.bin(tile).is_empty() && ch.transparent_bin(tile).is_empty()) {
+        for row in tt.color.iter_mut() {
+            row.fill(c.params.background);
+        }
+        if let Some(depth) = tt.depth.as_mut() {
+            for row in depth.iter_mut() {
+                row.fill(1.0);
+            }
+        }
+        return;
+    }
     wk.raster.clear();
     match c.shading {
         Shading::Deferred => {
