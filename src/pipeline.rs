@@ -121,6 +121,8 @@ pub struct FrameStats {
     pub light_time: Duration,
     /// Time of the tile phase (raster, g-buffer, shading, resolve).
     pub tile_time: Duration,
+    /// CPU time of the transparent pass, summed over tiles and threads.
+    pub transparent_cpu_time: Duration,
 }
 
 /// Renders scenes; keeps its thread pool and buffers across frames.
@@ -174,6 +176,8 @@ struct TileCtx<'a> {
     lights: &'a FrameLights,
     shading: Shading,
     cluster: bool,
+    /// Nanoseconds spent in the transparent pass, summed over tiles.
+    transparent_ns: std::sync::atomic::AtomicU64,
 }
 
 /// Alpha test against the materials' `map_d` cut-outs (alpha-tested triangles are always
@@ -282,6 +286,7 @@ impl Renderer {
                 lights: &self.lights,
                 shading: opts.shading,
                 cluster: opts.cluster_lights,
+                transparent_ns: Default::default(),
             };
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
@@ -289,6 +294,10 @@ impl Renderer {
                 .into_par_iter()
                 .for_each_init(|| TileWorker::new(size), |wk, tt| run_tile(wk, tt, &ctx));
             stats.tile_time = t3.elapsed();
+            stats.transparent_cpu_time = Duration::from_nanos(
+                ctx.transparent_ns
+                    .load(std::sync::atomic::Ordering::Relaxed),
+            );
             Ok(stats)
         });
         r
@@ -344,6 +353,7 @@ impl Renderer {
                 lights: &self.lights,
                 shading: Shading::Deferred,
                 cluster: opts.cluster_lights,
+                transparent_ns: Default::default(),
             };
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
@@ -743,7 +753,11 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     let tile = tt.index;
     let rect = c.grid.rect(tile);
     // Nothing binned here: the background, written straight to the target.
-    if c.tris.chunks.iter().all(|ch| ch.bin(tile).is_empty() && ch.transparent_bin(tile).is_empty()) {
+    if c.tris
+        .chunks
+        .iter()
+        .all(|ch| ch.bin(tile).is_empty() && ch.transparent_bin(tile).is_empty())
+    {
         for row in tt.color.iter_mut() {
             row.fill(c.params.background);
         }
@@ -796,7 +810,18 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
             }
         }
     }
-    transparent_pass(wk, c, tile, &rect);
+    if c.tris
+        .chunks
+        .iter()
+        .any(|ch| !ch.transparent_bin(tile).is_empty())
+    {
+        let t = Instant::now();
+        transparent_pass(wk, c, tile, &rect);
+        c.transparent_ns.fetch_add(
+            t.elapsed().as_nanos() as u64,
+            std::sync::atomic::Ordering::Relaxed,
+        );
+    }
     resolve(wk, &mut tt, c);
 }
 
