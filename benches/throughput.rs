@@ -61,13 +61,8 @@ fn fillrate_scene(leg: f32, n: usize) -> (Scene, Camera) {
         far: 100.0,
     };
     let mut b = SceneBuilder::new();
-    let mut s = 0x1234_5678u64;
-    let mut rnd = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut s = tegula::demo::Lcg::new(0x1234_5678u64);
+    let mut rnd = || s.next_f32();
     for _ in 0..n {
         let (x, y) = (rnd() * (w - leg), rnd() * (h - leg));
         let depth = 0.5 + rnd() * 10.0;

@@ -191,6 +191,34 @@ pub fn demo_scene() -> (Scene, Camera) {
     (scene, camera)
 }
 
+/// A small deterministic pseudo-random generator (a 64-bit LCG): the same numbers on every
+/// machine, for scattered lights, test scenes and benchmarks.
+#[derive(Clone, Debug)]
+pub struct Lcg(u64);
+
+impl Lcg {
+    /// A generator from a seed.
+    pub fn new(seed: u64) -> Lcg {
+        Lcg(seed)
+    }
+    /// The next value in [0, 1), 24 bits.
+    pub fn next_f32(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    /// The next value in [0, 1), 53 bits.
+    pub fn next_f64(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// `n` coloured point lights scattered uniformly over a box (a fixed seed gives the same lights
 /// every time). Each has radius `radius` and an intensity that makes its inverse-square term
 /// fall to 1/256 at that radius, divided among the lights so a pixel reached by many is not
@@ -201,13 +229,8 @@ pub fn scatter_lights(
     radius: f32,
     seed: u64,
 ) -> Vec<PointLight> {
-    let mut s = seed ^ 0x9E37_79B9_7F4A_7C15;
-    let mut rnd = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut s = Lcg::new(seed ^ 0x9E37_79B9_7F4A_7C15);
+    let mut rnd = || s.next_f32();
     let size = bounds.max - bounds.min;
     let intensity = radius * radius / 256.0 * (16.0 / n.max(1) as f32).max(1.0);
     (0..n)

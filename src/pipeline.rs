@@ -180,6 +180,31 @@ struct TileCtx<'a> {
     transparent_ns: std::sync::atomic::AtomicU64,
 }
 
+impl<'a> TileCtx<'a> {
+    fn new(
+        grid: TileGrid,
+        tris: &'a FrameTris<'a>,
+        layout: GBufferLayout,
+        opts: &RenderOptions,
+        lights: &'a FrameLights,
+        shading: Shading,
+    ) -> TileCtx<'a> {
+        let scene = tris.scene;
+        TileCtx {
+            grid,
+            tris,
+            scene,
+            layout,
+            alpha: SceneAlpha { tris },
+            params: ShadeParams::new(scene, opts.encoding, opts.background),
+            lights,
+            shading,
+            cluster: opts.cluster_lights,
+            transparent_ns: Default::default(),
+        }
+    }
+}
+
 /// Alpha test against the materials' `map_d` cut-outs (alpha-tested triangles are always
 /// stored in their chunk, so their attributes are at hand).
 struct SceneAlpha<'a> {
@@ -272,22 +297,7 @@ impl Renderer {
                 vp: Viewport::new(w, h),
                 cull_back: opts.cull_back_faces,
             };
-            let ctx = TileCtx {
-                grid,
-                tris: &tris,
-                scene,
-                layout,
-                alpha: SceneAlpha { tris: &tris },
-                params: ShadeParams {
-                    scene,
-                    encoding: opts.encoding,
-                    background: opts.background,
-                },
-                lights: &self.lights,
-                shading: opts.shading,
-                cluster: opts.cluster_lights,
-                transparent_ns: Default::default(),
-            };
+            let ctx = TileCtx::new(grid, &tris, layout, &opts, &self.lights, opts.shading);
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
             tiles
@@ -339,22 +349,7 @@ impl Renderer {
                 vp: Viewport::new(w, h),
                 cull_back: opts.cull_back_faces,
             };
-            let ctx = TileCtx {
-                grid,
-                tris: &tris,
-                scene,
-                layout,
-                alpha: SceneAlpha { tris: &tris },
-                params: ShadeParams {
-                    scene,
-                    encoding: opts.encoding,
-                    background: opts.background,
-                },
-                lights: &self.lights,
-                shading: Shading::Deferred,
-                cluster: opts.cluster_lights,
-                transparent_ns: Default::default(),
-            };
+            let ctx = TileCtx::new(grid, &tris, layout, &opts, &self.lights, Shading::Deferred);
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
             tiles.into_par_iter().for_each_init(

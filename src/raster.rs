@@ -110,13 +110,10 @@ impl TileRaster {
         if r.w as usize > self.size || r.h as usize > self.size {
             return; // a rectangle of another grid: nothing of it is ours
         }
-        let bx0 = t.bbox[0].max(r.x0);
-        let by0 = t.bbox[1].max(r.y0);
-        let bx1 = t.bbox[2].min(r.x0 + r.w - 1);
-        let by1 = t.bbox[3].min(r.y0 + r.h - 1);
-        if bx0 > bx1 || by0 > by1 {
+        let Some(clipped) = clip_box(r, t) else {
             return;
-        }
+        };
+        let [bx0, by0, bx1, by1] = clipped;
         // A box of at most 2×2 pixels (most triangles of a big mesh): test the samples one by
         // one. The same integer edges and the same depth arithmetic as the 8-wide walk, so the
         // same result.
@@ -143,7 +140,7 @@ impl TileRaster {
         let id_v = i32x8::splat(id as i32);
         let gpr = self.size / LANES;
         let (depth, vis) = (&mut self.depth, &mut self.vis);
-        walk(r, t, gpr, |slot, px0, py, cov, z| {
+        walk(r, t, clipped, gpr, |slot, px0, py, cov, z| {
             let old = depth[slot];
             let pass = depth_pass(z, old, cov, t, id, px0, py, alpha);
             if pass.none() {
@@ -169,8 +166,11 @@ impl TileRaster {
         if r.w as usize > self.size || r.h as usize > self.size {
             return;
         }
+        let Some(clipped) = clip_box(r, t) else {
+            return;
+        };
         let gpr = self.size / LANES;
-        walk(r, t, gpr, |slot, px0, py, cov, z| {
+        walk(r, t, clipped, gpr, |slot, px0, py, cov, z| {
             let pass = depth_pass(z, self.depth[slot], cov, t, id, px0, py, alpha);
             if pass.none() {
                 return;
@@ -227,7 +227,10 @@ pub fn count_coverage(r: &TileRect, t: &TriSetup, size: usize, counts: &mut [u32
     {
         return;
     }
-    walk(r, t, size / LANES, |slot, _, _, cov, _| {
+    let Some(clipped) = clip_box(r, t) else {
+        return;
+    };
+    walk(r, t, clipped, size / LANES, |slot, _, _, cov, _| {
         let base = slot * LANES;
         for (l, &c) in cov.to_array().iter().enumerate() {
             counts[base + l] += (c != 0) as u32;
@@ -293,18 +296,30 @@ pub fn mark_partial(
     }
 }
 
+/// The triangle's pixel box clipped to the tile, `[x0, y0, x1, y1]` inclusive; `None` if empty.
+#[inline(always)]
+fn clip_box(r: &TileRect, t: &TriSetup) -> Option<[i32; 4]> {
+    let b = [
+        t.bbox[0].max(r.x0),
+        t.bbox[1].max(r.y0),
+        t.bbox[2].min(r.x0 + r.w - 1),
+        t.bbox[3].min(r.y0 + r.h - 1),
+    ];
+    (b[0] <= b[2] && b[1] <= b[3]).then_some(b)
+}
+
 /// Visits every 8-pixel row group of the triangle's box within the tile that has coverage:
 /// `f(slot, px0, py, coverage mask, depth)` with `slot` the group's index in a tile buffer of
 /// `gpr` groups per row, `(px0, py)` the group's first pixel.
 #[inline(always)]
-fn walk(r: &TileRect, t: &TriSetup, gpr: usize, mut f: impl FnMut(usize, i32, i32, i32x8, f32x8)) {
-    let bx0 = t.bbox[0].max(r.x0);
-    let by0 = t.bbox[1].max(r.y0);
-    let bx1 = t.bbox[2].min(r.x0 + r.w - 1);
-    let by1 = t.bbox[3].min(r.y0 + r.h - 1);
-    if bx0 > bx1 || by0 > by1 {
-        return;
-    }
+fn walk(
+    r: &TileRect,
+    t: &TriSetup,
+    clipped: [i32; 4],
+    gpr: usize,
+    mut f: impl FnMut(usize, i32, i32, i32x8, f32x8),
+) {
+    let [bx0, by0, bx1, by1] = clipped;
     // Edges relative to (bx0, by0); trivially accepted edges become "always 0".
     let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
     let mut q = [0i32; 3];

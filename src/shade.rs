@@ -202,6 +202,21 @@ pub struct ShadeParams<'a> {
     pub encoding: Encoding,
     /// Colour of pixels no triangle covers.
     pub background: [u8; 4],
+    /// No material has a specular term (tiles without point lights can then use the 8-wide
+    /// directional shader).
+    pub specular_free: bool,
+}
+
+impl<'a> ShadeParams<'a> {
+    /// The parameters of a frame.
+    pub fn new(scene: &'a Scene, encoding: Encoding, background: [u8; 4]) -> ShadeParams<'a> {
+        ShadeParams {
+            scene,
+            encoding,
+            background,
+            specular_free: scene.materials.iter().all(|m| m.specular == Vec3::ZERO),
+        }
+    }
 }
 
 /// What the shader needs of one surface point: a g-buffer texel, or a fragment in the forward
@@ -402,7 +417,7 @@ pub fn shade_tile(
     let layout = g.layout;
     let scene = p.scene;
     let all: &[u32] = &[];
-    if tl.total() == 0 && scene.materials.iter().all(|m| m.specular == Vec3::ZERO) {
+    if tl.total() == 0 && p.specular_free {
         shade_tile_directional(scene, rect, raster, g, size, out);
         return;
     }

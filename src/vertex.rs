@@ -303,13 +303,8 @@ mod tests {
             assert_eq!(round_even64(x as f64), (x as f64).round_ties_even(), "{x}");
         }
         let vp = Viewport::new(97, 31);
-        let mut s = 7u64;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut s = crate::demo::Lcg::new(7u64);
+        let mut rnd = || s.next_f64();
         for _ in 0..200_000 {
             let w = (rnd() * 4.0 - 1.0) as f32;
             let mut c = Vec4::new(

@@ -241,13 +241,8 @@ fn rotated_projected_quads_cover_each_sample_once() {
         near: 0.05,
         far: 10.0,
     };
-    let mut seed = 12345u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut seed = tegula::demo::Lcg::new(12345u64);
+    let mut rnd = || seed.next_f32();
     for rev in [false, true] {
         for iter in 0..8 {
             let mut b = SceneBuilder::new();
@@ -293,13 +288,8 @@ fn rotated_projected_quads_cover_each_sample_once() {
 fn fans_of_slivers_are_watertight() {
     let (w, h) = (64, 48);
     let cam = grid_camera(h);
-    let mut seed = 99u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 40) as f64 / (1u64 << 24) as f64
-    };
+    let mut seed = tegula::demo::Lcg::new(99u64);
+    let mut rnd = || seed.next_f32() as f64;
     for _ in 0..10 {
         let c = (10.0 + rnd() * 44.0, 8.0 + rnd() * 32.0);
         // Rim: the rectangle [2, 62] x [2, 46] in random steps, its corners included.

@@ -31,13 +31,8 @@ fn counts(scene: &Scene, c: &Camera, w: u32, h: u32, tile: u32) -> Vec<u32> {
 /// angular steps (piglit's overdraw test, in world space).
 fn fan(c: Vec2, r: f32, n: usize, seed: u64) -> Scene {
     let mut b = SceneBuilder::new();
-    let mut s = seed;
-    let mut rnd = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut s = tegula::demo::Lcg::new(seed);
+    let mut rnd = || s.next_f32();
     let centre = b.vertex(c.extend(0.0), Some(Vec3::Z), None);
     let mut angles: Vec<f32> = (0..n).map(|_| rnd()).collect();
     angles.sort_by(f32::total_cmp);
