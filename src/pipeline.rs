@@ -411,16 +411,7 @@ impl Renderer {
                     counts
                 })
                 .collect();
-            let mut out = vec![0u32; width as usize * height as usize];
-            for (tile, counts) in tiles.iter().enumerate() {
-                let r = grid.rect(tile);
-                for y in 0..r.h as usize {
-                    let row = (r.y0 as usize + y) * width as usize + r.x0 as usize;
-                    out[row..row + r.w as usize]
-                        .copy_from_slice(&counts[y * size..y * size + r.w as usize]);
-                }
-            }
-            Ok(out)
+            Ok(assemble(&grid, &tiles, 0))
         });
         r
     }
@@ -467,16 +458,7 @@ impl Renderer {
                     mask
                 })
                 .collect();
-            let mut out = vec![false; width as usize * height as usize];
-            for (tile, m) in tiles.iter().enumerate() {
-                let r = grid.rect(tile);
-                for y in 0..r.h as usize {
-                    let row = (r.y0 as usize + y) * width as usize + r.x0 as usize;
-                    out[row..row + r.w as usize]
-                        .copy_from_slice(&m[y * size..y * size + r.w as usize]);
-                }
-            }
-            Ok(out)
+            Ok(assemble(&grid, &tiles, false))
         })
     }
 
@@ -562,6 +544,20 @@ impl Renderer {
         }
         Ok((grid, n_chunks, stats))
     }
+}
+
+/// Puts per-tile buffers (`tile × tile`, row-major) together into one row-major image.
+fn assemble<T: Copy>(grid: &TileGrid, tiles: &[Vec<T>], fill: T) -> Vec<T> {
+    let (w, size) = (grid.width as usize, grid.tile as usize);
+    let mut out = vec![fill; w * grid.height as usize];
+    for (tile, m) in tiles.iter().enumerate() {
+        let r = grid.rect(tile);
+        for y in 0..r.h as usize {
+            let row = (r.y0 as usize + y) * w + r.x0 as usize;
+            out[row..row + r.w as usize].copy_from_slice(&m[y * size..y * size + r.w as usize]);
+        }
+    }
+    out
 }
 
 /// O(1)-per-array checks every frame; per-index checks happen in the front end, where a bad
