@@ -163,6 +163,24 @@ impl GBuffer {
                         }
                         continue;
                     }
+                    // Smooth normals: interpolate the 8 pixels together.
+                    if first != last {
+                        last = first;
+                        attr = tris
+                            .attr(first)
+                            .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
+                        cached = None;
+                    }
+                    if let Some((a, d)) = &attr {
+                        self.write8(
+                            y * s + gx * 8,
+                            a,
+                            d,
+                            rect.x0 + (gx * 8) as i32,
+                            rect.y0 + y as i32,
+                        );
+                    }
+                    continue;
                 }
                 for (l, &id) in ids.iter().enumerate() {
                     let x = gx * crate::raster::LANES + l;
@@ -189,6 +207,58 @@ impl GBuffer {
                         self.store(i, &d.sample(b, w));
                     }
                 }
+            }
+        }
+    }
+
+    /// 8 consecutive pixels `(px0.., py)` of one triangle: the weights and normals of
+    /// [`TriAttr::weights`] and [`TriData::sample`] 8 at a time, with their operations in their
+    /// order, so every value equals the scalar one (the forward path, which is scalar, must
+    /// match the deferred one to the bit).
+    #[inline]
+    fn write8(&mut self, i: usize, a: &TriAttr, d: &TriData<'_>, px0: i32, py: i32) {
+        use crate::shade::store8;
+        use wide::{f32x8, i32x8, CmpGt};
+        let layout = self.layout;
+        let splat = f32x8::splat;
+        let fx = f32x8::from_i32x8(i32x8::splat(px0) + i32x8::new([0, 1, 2, 3, 4, 5, 6, 7]))
+            - splat(a.x_ref);
+        let fy = py as f32 - a.y_ref;
+        let eval = |p: &crate::setup::Plane| (splat(p.c) + splat(p.dx) * fx) + splat(p.dy * fy);
+        let w = f32x8::ONE / eval(&a.w);
+        let b1 = eval(&a.b1) * w;
+        let b2 = eval(&a.b2) * w;
+        let b0 = (f32x8::ONE - b1) - b2;
+        let n = d.normals;
+        let mut v =
+            [0, 1, 2].map(|k| (splat(n[0][k]) * b0 + splat(n[1][k]) * b1) + splat(n[2][k]) * b2);
+        if !d.smooth {
+            v = [0, 1, 2].map(|k| splat(n[0][k]));
+        }
+        let rcp = f32x8::ONE / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
+        let ok = rcp.is_finite() & rcp.cmp_gt(f32x8::ZERO);
+        for k in 0..3 {
+            store8(
+                &mut self.normal[k],
+                i,
+                ok.blend(v[k] * rcp, f32x8::ZERO).to_array(),
+            );
+        }
+        if layout.material {
+            if let Some(m) = self.material.get_mut(i..i + 8) {
+                m.fill(d.material as u16);
+            }
+        }
+        if layout.view_depth {
+            store8(&mut self.view_depth, i, w.to_array());
+        }
+        if layout.albedo {
+            let (b0, b1, b2) = (b0.to_array(), b1.to_array(), b2.to_array());
+            for l in 0..8 {
+                let al = d.albedo(Vec3::new(b0[l], b1[l], b2[l]));
+                self.albedo[0][i + l] = al.x;
+                self.albedo[1][i + l] = al.y;
+                self.albedo[2][i + l] = al.z;
             }
         }
     }
@@ -283,7 +353,8 @@ impl<'a> TriData<'a> {
 
     /// The surface attributes at weights `b` and view depth `w`, computed the way the g-buffer
     /// stores them: the one place where attributes are interpolated, for the deferred and
-    /// forward paths, the rasterizer and the ray caster alike.
+    /// forward paths, the rasterizer and the ray caster alike (`GBuffer::write8` is its 8-wide
+    /// twin).
     #[inline]
     pub fn sample(&self, b: Vec3, w: f32) -> Sample {
         let n = self.normals;
@@ -292,18 +363,24 @@ impl<'a> TriData<'a> {
         } else {
             n[0].normalize_or_zero()
         };
+        Sample {
+            normal,
+            albedo: self.albedo(b),
+            material: self.material,
+            view_depth: w,
+        }
+    }
+
+    /// The albedo at weights `b`: `Kd`, times the diffuse texture where there is one.
+    #[inline]
+    pub fn albedo(&self, b: Vec3) -> Vec3 {
         let mut albedo = self.diffuse;
         if let Some((tc, tex)) = &self.uv {
             let uv: Vec2 = tc[0] * b.x + tc[1] * b.y + tc[2] * b.z;
             let texel = sample_bilinear(tex, uv);
             albedo *= Vec3::new(texel.x, texel.y, texel.z);
         }
-        Sample {
-            normal,
-            albedo,
-            material: self.material,
-            view_depth: w,
-        }
+        albedo
     }
 }
 
