@@ -237,12 +237,8 @@ impl GBuffer {
         }
         let rcp = f32x8::ONE / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
         let ok = rcp.is_finite() & rcp.cmp_gt(f32x8::ZERO);
-        for k in 0..3 {
-            store8(
-                &mut self.normal[k],
-                i,
-                ok.blend(v[k] * rcp, f32x8::ZERO).to_array(),
-            );
+        for (plane, vk) in self.normal.iter_mut().zip(v) {
+            store8(plane, i, ok.blend(vk * rcp, f32x8::ZERO).to_array());
         }
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
