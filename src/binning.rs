@@ -140,6 +140,11 @@ pub struct ChunkBins {
     tlist: Vec<TriRef>,
     /// What happened to this chunk's input.
     pub stats: FrontStats,
+    /// Pixels by which the per-tile edge test grows its box (the tile clipped to the
+    /// triangle's): 1 when samples lie off pixel centres (multisampling; offsets below one
+    /// pixel stay inside the grown box, and an edge function's maximum over it is at a corner),
+    /// else 0.
+    pub sample_slack: i32,
 }
 
 /// Appends `(tile, r)` for every tile the triangle touches, skipping tiles of its box that its
@@ -150,6 +155,7 @@ fn bin_tiles(
     t: Option<&TriSetup>,
     grid: &TileGrid,
     r: TriRef,
+    slack: i32,
 ) -> bool {
     let ts = grid.tile as i32;
     let (tx0, ty0) = (bbox[0] / ts, bbox[1] / ts);
@@ -162,10 +168,10 @@ fn bin_tiles(
     for ty in ty0..=ty1 {
         for tx in tx0..=tx1 {
             let misses = t.is_some_and(|t| {
-                let x0 = (tx * ts).max(bbox[0]);
-                let y0 = (ty * ts).max(bbox[1]);
-                let x1 = (tx * ts + ts - 1).min(bbox[2]);
-                let y1 = (ty * ts + ts - 1).min(bbox[3]);
+                let x0 = (tx * ts).max(bbox[0]) - slack;
+                let y0 = (ty * ts).max(bbox[1]) - slack;
+                let x1 = (tx * ts + ts - 1).min(bbox[2]) + slack;
+                let y1 = (ty * ts + ts - 1).min(bbox[3]) + slack;
                 (0..3).any(|k| {
                     let e = t.edge_at(k, x0, y0);
                     let (a, b) = (t.a[k] as i64, t.b[k] as i64);
@@ -203,7 +209,14 @@ impl ChunkBins {
         } else {
             &mut self.pairs
         };
-        if bin_tiles(pairs, t.bbox, Some(&t), grid, STORED | local) {
+        if bin_tiles(
+            pairs,
+            t.bbox,
+            Some(&t),
+            grid,
+            STORED | local,
+            self.sample_slack,
+        ) {
             self.tris.push(t);
             self.attrs.push(a);
         }
@@ -212,7 +225,7 @@ impl ChunkBins {
     /// Bins source triangle `src` by reference. `t` (its raster set-up) is needed only when its
     /// box spans several tiles.
     pub fn push_source(&mut self, src: u32, bbox: [i32; 4], t: Option<&TriSetup>, grid: &TileGrid) {
-        bin_tiles(&mut self.pairs, bbox, t, grid, src);
+        bin_tiles(&mut self.pairs, bbox, t, grid, src, self.sample_slack);
     }
 
     /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).
@@ -258,9 +271,48 @@ pub struct FrameTris<'a> {
     pub vp: Viewport,
     /// Back-face culling as in the front end.
     pub cull_back: bool,
+    /// Sample position relative to pixel centres, in sub-pixel units (`[0, 0]` without
+    /// multisampling): every set-up this hands out is [shifted](TriSetup::shifted) by it.
+    pub shift: [i32; 2],
 }
 
-impl FrameTris<'_> {
+impl<'a> FrameTris<'a> {
+    /// The same triangles sampled at `shift` from pixel centres.
+    pub fn with_shift(&self, shift: [i32; 2]) -> FrameTris<'a> {
+        FrameTris {
+            chunks: self.chunks,
+            scene: self.scene,
+            verts: self.verts,
+            vp: self.vp,
+            cull_back: self.cull_back,
+            shift,
+        }
+    }
+
+    #[inline]
+    fn shift_setup(&self, t: TriSetup) -> TriSetup {
+        match self.shift {
+            [0, 0] => t,
+            [dx, dy] => t.shifted(dx, dy),
+        }
+    }
+
+    #[inline]
+    fn shift_attr(&self, a: TriAttr) -> TriAttr {
+        match self.shift {
+            [0, 0] => a,
+            [dx, dy] => a.shifted(dx, dy, self.vp.one),
+        }
+    }
+
+    /// Stored triangle `local` of chunk `chunk` (a transparent one, say): set-up and attributes.
+    #[inline]
+    pub fn stored(&self, chunk: usize, local: u32) -> Option<(TriSetup, TriAttr)> {
+        let c = self.chunks.get(chunk)?;
+        let (t, a) = (*c.tris.get(local as usize)?, *c.attrs.get(local as usize)?);
+        Some((self.shift_setup(t), self.shift_attr(a)))
+    }
+
     fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
         let t = self.scene.triangles.get(src as usize)?;
         let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
@@ -273,10 +325,10 @@ impl FrameTris<'_> {
         if r & STORED != 0 {
             let local = r & !STORED;
             let t = *self.chunks.get(chunk)?.tris.get(local as usize)?;
-            Some((t, stored_id(chunk, local)))
+            Some((self.shift_setup(t), stored_id(chunk, local)))
         } else {
             let c = self.classify_source(r)?;
-            Some((raster_setup(&c, &self.vp, 0), r))
+            Some((self.shift_setup(raster_setup(&c, &self.vp, 0)), r))
         }
     }
 
@@ -307,11 +359,12 @@ impl FrameTris<'_> {
         if id & STORED != 0 {
             let chunk = ((id & !STORED) >> CHUNK_LOCAL_BITS) as usize;
             let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
-            self.chunks.get(chunk)?.attrs.get(local as usize).copied()
+            let a = self.chunks.get(chunk)?.attrs.get(local as usize).copied()?;
+            Some(self.shift_attr(a))
         } else {
             let t = self.scene.triangles.get(id as usize)?;
             let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
-            attr_from_corners(sv, &self.vp, id)
+            attr_from_corners(sv, &self.vp, id).map(|a| self.shift_attr(a))
         }
     }
 }

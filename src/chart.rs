@@ -9,7 +9,6 @@ pub enum Style {
     /// Points joined by a line.
     Line,
     /// Points only (scatter plots: the knob charts).
-    #[allow(dead_code)]
     Points,
 }
 

@@ -143,3 +143,100 @@ pub fn compare(a: &Framebuffer, b: &Framebuffer, partial: Option<&[bool]>) -> Re
     };
     Ok(c)
 }
+
+/// A render's error against the supersampled ray-cast reference
+/// ([`Renderer::reference_into`](crate::Renderer::reference_into)), both rendered over a
+/// background with alpha 0 so that alpha carries coverage.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReferenceError {
+    /// Root mean square colour difference over all pixels and channels, in 8-bit levels.
+    pub rmse: f64,
+    /// The same as PSNR, dB (infinite when identical).
+    pub psnr_db: f64,
+    /// Mean |coverage − reference coverage| over all pixels (coverage = alpha / 255).
+    pub coverage_error: f64,
+    /// Pixels whose coverage is off by more than 1/8 of a pixel.
+    pub coverage_pixels: usize,
+    /// Mean |view depth − reference view depth| in scene units, over pixels fully covered in
+    /// both (no silhouette inside).
+    pub depth_error: f64,
+    /// 99th percentile of the same.
+    pub depth_error_p99: f64,
+    /// Pixels in the depth statistics.
+    pub depth_pixels: usize,
+}
+
+impl ReferenceError {
+    /// One-line JSON.
+    pub fn to_json(&self) -> String {
+        let psnr = if self.psnr_db.is_finite() {
+            format!("{:.4}", self.psnr_db)
+        } else {
+            "null".into()
+        };
+        format!(
+            "{{\"rmse\":{:.5},\"psnr_db\":{psnr},\"coverage_error\":{:.6e},\"coverage_pixels\":{},\"depth_error\":{:.6e},\"depth_error_p99\":{:.6e},\"depth_pixels\":{}}}",
+            self.rmse,
+            self.coverage_error,
+            self.coverage_pixels,
+            self.depth_error,
+            self.depth_error_p99,
+            self.depth_pixels
+        )
+    }
+}
+
+/// Measures `img` (stored depth in `format`, seen through `camera`) against the reference
+/// image and its centre-ray view depths.
+pub fn reference_error(
+    img: &Framebuffer,
+    format: crate::DepthFormat,
+    camera: &crate::Camera,
+    reference: &Framebuffer,
+    reference_view: &[f32],
+) -> Result<ReferenceError> {
+    let n = img.color.len();
+    if (img.width, img.height) != (reference.width, reference.height) || reference_view.len() != n {
+        return Err(invalid!("the render and the reference differ in size"));
+    }
+    let depth = img.depth.as_deref();
+    let mut e = ReferenceError::default();
+    let (mut sq, mut cov) = (0.0f64, 0.0f64);
+    let mut depth_err = Vec::new();
+    for i in 0..n {
+        let (a, b) = (img.color[i], reference.color[i]);
+        for ch in 0..3 {
+            let d = a[ch] as f64 - b[ch] as f64;
+            sq += d * d;
+        }
+        let dc = (a[3] as f64 - b[3] as f64).abs() / 255.0;
+        cov += dc;
+        if dc > 0.125 {
+            e.coverage_pixels += 1;
+        }
+        if let Some(d) = depth {
+            if a[3] == 255 && b[3] == 255 && reference_view[i].is_finite() {
+                let w = format.to_view_depth(d[i], camera.near, camera.far);
+                let err = (w - reference_view[i] as f64).abs();
+                if err.is_finite() {
+                    depth_err.push(err);
+                }
+            }
+        }
+    }
+    let mse = sq / (3 * n.max(1)) as f64;
+    e.rmse = mse.sqrt();
+    e.psnr_db = if mse > 0.0 {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    } else {
+        f64::INFINITY
+    };
+    e.coverage_error = cov / n.max(1) as f64;
+    e.depth_pixels = depth_err.len();
+    if !depth_err.is_empty() {
+        e.depth_error = depth_err.iter().sum::<f64>() / depth_err.len() as f64;
+        depth_err.sort_by(f64::total_cmp);
+        e.depth_error_p99 = depth_err[(depth_err.len() - 1) * 99 / 100];
+    }
+    Ok(e)
+}

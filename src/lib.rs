@@ -76,6 +76,7 @@ pub use raycast::Bvh;
 pub use scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
 pub use target::{Framebuffer, Target};
 pub use texture::Encoding;
+pub use vertex::DepthFormat;
 
 /// The README's examples, compiled and run as doctests.
 #[doc = include_str!("../README.md")]

@@ -4,6 +4,7 @@
 mod chart;
 
 use clap::{Args, Parser, Subcommand};
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -34,6 +35,41 @@ enum Cmd {
     /// Frame time against point-light count, forward and deferred shading interleaved: prints a
     /// markdown table and writes an SVG chart with the crossover marked.
     Lights(LightsArgs),
+    /// Speed against accuracy: renders models under every knob setting, measures median frame
+    /// time and error against a supersampled ray-cast reference, writes a table, JSON lines and
+    /// one SVG chart per model with the Pareto front (and llvmpipe's point when available).
+    Chart(ChartArgs),
+}
+
+#[derive(Args)]
+struct ChartArgs {
+    /// OBJ models, rendered as SCENE_SPEC.md prescribes (default: a few of ../shared/models).
+    models: Vec<PathBuf>,
+    /// Also render this model with its materials (textures) for the texture-filter settings.
+    #[arg(long)]
+    textured: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "chart")]
+    out: PathBuf,
+    /// Reference rays per pixel along each axis (N×N stratified).
+    #[arg(long, default_value_t = 8)]
+    reference: u32,
+    /// Timed frames per setting (the median is reported).
+    #[arg(long, default_value_t = 7)]
+    frames: usize,
+    /// The llvmpipe harness (../shared/peers/llvmpipe/run.sh; used when it and
+    /// $PEERS_WORK/llvmpipe/lp_bench exist).
+    #[arg(long)]
+    llvmpipe: Option<PathBuf>,
+    /// Image width in pixels.
+    #[arg(long, short = 'W', default_value_t = 640)]
+    width: u32,
+    /// Image height in pixels.
+    #[arg(long, short = 'H', default_value_t = 360)]
+    height: u32,
+    /// Worker threads (0 = one per CPU).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 #[derive(Args)]
@@ -106,6 +142,35 @@ struct Common {
     /// Radius of the scattered lights, as a fraction of the scene's radius.
     #[arg(long, default_value_t = 0.2)]
     light_radius: f32,
+    /// Fractional bits of snapped vertex coordinates (4 to 8).
+    #[arg(long, default_value_t = tegula::limits::SUBPIXEL_BITS,
+          value_parser = clap::value_parser!(u32).range(4..=8))]
+    subpixel_bits: u32,
+    /// Depth format: unorm 16 or 24 bit, float, or float reversed-Z.
+    #[arg(long, value_enum, default_value_t = DepthArg::D32f)]
+    depth: DepthArg,
+    /// Samples per pixel: 1, or 4 (rotated-grid MSAA, lit per sample).
+    #[arg(long, default_value_t = 1, value_parser = parse_samples)]
+    samples: u32,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum DepthArg {
+    D16,
+    D24,
+    D32f,
+    D32fRev,
+}
+
+impl DepthArg {
+    fn format(self) -> tegula::DepthFormat {
+        match self {
+            DepthArg::D16 => tegula::DepthFormat::D16,
+            DepthArg::D24 => tegula::DepthFormat::D24,
+            DepthArg::D32f => tegula::DepthFormat::D32f,
+            DepthArg::D32fRev => tegula::DepthFormat::D32fRev,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -205,6 +270,14 @@ struct BenchArgs {
     common: Common,
 }
 
+fn parse_samples(s: &str) -> Result<u32, String> {
+    match s {
+        "1" => Ok(1),
+        "4" => Ok(4),
+        _ => Err(format!("{s} samples per pixel: use 1 or 4")),
+    }
+}
+
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
     let v: Vec<f32> = s
         .split([',', ' '])
@@ -224,6 +297,7 @@ fn main() -> ExitCode {
         Cmd::Bench(a) => bench(a),
         Cmd::Compare(a) => compare(a),
         Cmd::Lights(a) => lights(a),
+        Cmd::Chart(a) => knob_chart(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -244,6 +318,9 @@ fn options(c: &Common, encoding: Encoding) -> RenderOptions {
             ShadingArg::Deferred => tegula::pipeline::Shading::Deferred,
             ShadingArg::Forward => tegula::pipeline::Shading::Forward,
         },
+        subpixel_bits: c.subpixel_bits,
+        depth: c.depth.format(),
+        samples: c.samples,
         ..RenderOptions::default()
     }
 }
@@ -623,4 +700,318 @@ fn peak_rss_mb() -> f64 {
             })
         })
         .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// One point of the knob chart.
+struct KnobPoint {
+    setting: String,
+    ms: f64,
+    err: tegula::compare::ReferenceError,
+}
+
+/// The settings the chart measures: the default, then each knob moved on its own, then the
+/// combinations that matter. `textured` adds the texture filters.
+fn knob_settings(textured: bool) -> Vec<(String, RenderOptions)> {
+    use tegula::pipeline::Shading;
+    use tegula::DepthFormat;
+    let base = RenderOptions {
+        encoding: Encoding::Linear,
+        background: [0, 0, 0, 0],
+        ..RenderOptions::default()
+    };
+    let mut v: Vec<(String, RenderOptions)> = vec![("default".into(), base.clone())];
+    let mut add = |name: &str, f: &dyn Fn(&mut RenderOptions)| {
+        let mut o = base.clone();
+        f(&mut o);
+        v.push((name.into(), o));
+    };
+    add("subpixel-bits 4", &|o| o.subpixel_bits = 4);
+    add("depth d16", &|o| o.depth = DepthFormat::D16);
+    add("depth d24", &|o| o.depth = DepthFormat::D24);
+    add("depth d32f-rev", &|o| o.depth = DepthFormat::D32fRev);
+    add("samples 4", &|o| o.samples = 4);
+    add("samples 4 + bits 4", &|o| {
+        o.samples = 4;
+        o.subpixel_bits = 4
+    });
+    add("shading forward", &|o| o.shading = Shading::Forward);
+    for t in [16, 32, 128] {
+        add(&format!("tile {t}"), &|o| o.tile_size = t);
+    }
+    let _ = textured;
+    v
+}
+
+fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
+    tegula::target::validate_size(a.width, a.height)?;
+    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
+    let mut models: Vec<(PathBuf, bool)> = a.models.iter().map(|m| (m.clone(), false)).collect();
+    if models.is_empty() {
+        for m in [
+            "stanford_bunny/stanford-bunny.obj",
+            "spot/cow.obj",
+            "living_room/living_room.obj",
+        ] {
+            let p = shared.join("models").join(m);
+            if p.is_file() {
+                models.push((p, false));
+            }
+        }
+    }
+    if let Some(t) = &a.textured {
+        models.push((t.clone(), true));
+    }
+    if models.is_empty() {
+        return Err(tegula::Error::InvalidParameter(
+            "no models given and none found in ../shared/models".into(),
+        ));
+    }
+    std::fs::create_dir_all(&a.out).map_err(|e| tegula::Error::Io {
+        path: a.out.clone(),
+        source: e,
+    })?;
+    let io = |p: &PathBuf, e: std::io::Error| tegula::Error::Io {
+        path: p.clone(),
+        source: e,
+    };
+    let lp_run = a
+        .llvmpipe
+        .clone()
+        .unwrap_or_else(|| shared.join("peers/llvmpipe/run.sh"));
+    let work = std::env::var("PEERS_WORK").unwrap_or_else(|_| "/tmp/tegula-peers".into());
+    let have_lp = lp_run.is_file() && PathBuf::from(&work).join("llvmpipe/lp_bench").is_file();
+    let mut table = String::from(
+        "| model | setting | median ms | colour RMSE | PSNR dB | coverage error | depth error (mean / p99, scene units) | Pareto front |\n|---|---|---:|---:|---:|---:|---:|---|\n",
+    );
+    let mut json = String::new();
+    for (path, textured) in &models {
+        let opts = if *textured {
+            LoadOptions::default()
+        } else {
+            LoadOptions::scene_spec()
+        };
+        let scene = load(path, &opts)?;
+        let bounds = scene.bounds.ok_or_else(|| {
+            tegula::Error::InvalidParameter(format!("{}: no finite vertex", path.display()))
+        })?;
+        let camera = Camera::frame(&bounds, None, None)?;
+        let name = path
+            .file_stem()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default()
+            + if *textured { " (materials)" } else { "" };
+        eprintln!(
+            "tegula chart: {name}: reference {0}x{0} rays per pixel",
+            a.reference
+        );
+        let bvh = tegula::Bvh::build(&scene);
+        let mut refr = Renderer::new(RenderOptions {
+            threads: a.threads,
+            encoding: Encoding::Linear,
+            background: [0, 0, 0, 0],
+            ..RenderOptions::default()
+        })?;
+        let mut reference = Framebuffer::new(a.width, a.height, false)?;
+        let view = refr.reference_into(&scene, &bvh, &camera, reference.target(), a.reference)?;
+        let mut points: Vec<KnobPoint> = Vec::new();
+        for (setting, mut o) in knob_settings(*textured) {
+            o.threads = a.threads;
+            let mut r = Renderer::new(o.clone())?;
+            let mut fb = Framebuffer::new(a.width, a.height, true)?;
+            r.render(&scene, &camera, &mut fb)?;
+            let mut t = vec![];
+            for _ in 0..a.frames.max(1) {
+                let t0 = Instant::now();
+                r.render(&scene, &camera, &mut fb)?;
+                t.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            let err = tegula::compare::reference_error(&fb, o.depth, &camera, &reference, &view)?;
+            eprintln!(
+                "  {setting}: {:.3} ms, {}",
+                median(t.clone()),
+                err.to_json()
+            );
+            points.push(KnobPoint {
+                setting,
+                ms: median(t),
+                err,
+            });
+        }
+        let mut lp_point = None;
+        if have_lp && !*textured {
+            let prefix = a.out.join(format!("llvmpipe-{}", name.replace(' ', "_")));
+            let threads = if a.threads == 0 {
+                std::thread::available_parallelism().map_or(1, |n| n.get())
+            } else {
+                a.threads
+            };
+            let out = std::process::Command::new(&lp_run)
+                .arg(path)
+                .args([
+                    a.width.to_string(),
+                    a.height.to_string(),
+                    a.frames.max(1).to_string(),
+                    threads.to_string(),
+                ])
+                .arg(&prefix)
+                .output()
+                .map_err(|e| io(&lp_run, e))?;
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            let ms = stdout
+                .lines()
+                .last()
+                .and_then(|l| l.split("\"median_ms\":").nth(1))
+                .and_then(|r| r.split([',', '}']).next())
+                .and_then(|v| v.trim().parse::<f64>().ok());
+            let png = with_suffix(&prefix, ".png");
+            let depth = with_suffix(&prefix, ".depth.f32");
+            if let (Some(ms), Ok(mut fb)) = (ms, Framebuffer::load(&png, Some(&depth))) {
+                // Coverage from depth (1.0 is the clear), as alpha like tegula's.
+                if let Some(d) = fb.depth.clone() {
+                    for (c, d) in fb.color.iter_mut().zip(d) {
+                        c[3] = if d < 1.0 { 255 } else { 0 };
+                    }
+                }
+                let err = tegula::compare::reference_error(
+                    &fb,
+                    tegula::DepthFormat::D32f,
+                    &camera,
+                    &reference,
+                    &view,
+                )?;
+                eprintln!("  llvmpipe: {ms:.3} ms, {}", err.to_json());
+                lp_point = Some(KnobPoint {
+                    setting: "llvmpipe".into(),
+                    ms,
+                    err,
+                });
+            } else {
+                eprintln!(
+                    "  llvmpipe: no result ({})",
+                    stdout.lines().last().unwrap_or("")
+                );
+            }
+        }
+        type Metric = fn(&tegula::compare::ReferenceError) -> f64;
+        let metrics: [(&str, &str, Metric, bool); 2] = [
+            ("colour", "colour RMSE (8-bit levels)", |e| e.rmse, false),
+            (
+                "depth",
+                "mean view-depth error (scene units)",
+                |e| e.depth_error,
+                true,
+            ),
+        ];
+        let mut front_of = vec![];
+        for (key, label, metric, log_y) in metrics {
+            // Pareto front: no other setting is both at least as fast and at least as close,
+            // and strictly better in one.
+            let pareto: Vec<bool> = points
+                .iter()
+                .map(|p| {
+                    let (pe, qe) = (metric(&p.err), |q: &KnobPoint| metric(&q.err));
+                    !points
+                        .iter()
+                        .any(|q| q.ms <= p.ms && qe(q) <= pe && (q.ms < p.ms || qe(q) < pe))
+                })
+                .collect();
+            let mut front: Vec<&KnobPoint> = points
+                .iter()
+                .zip(&pareto)
+                .filter(|(_, &f)| f)
+                .map(|(p, _)| p)
+                .collect();
+            front.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+            let floor = |v: f64| if log_y { v.max(1e-9) } else { v };
+            let mut series = vec![
+                chart::Series {
+                    name: "settings".into(),
+                    color: "#1f77b4",
+                    style: chart::Style::Points,
+                    points: points
+                        .iter()
+                        .map(|p| (p.ms, floor(metric(&p.err)), p.setting.clone()))
+                        .collect(),
+                },
+                chart::Series {
+                    name: "Pareto front".into(),
+                    color: "#d62728",
+                    style: chart::Style::Line,
+                    points: front
+                        .iter()
+                        .map(|p| (p.ms, floor(metric(&p.err)), String::new()))
+                        .collect(),
+                },
+            ];
+            if let Some(p) = &lp_point {
+                series.push(chart::Series {
+                    name: "llvmpipe".into(),
+                    color: "#2ca02c",
+                    style: chart::Style::Points,
+                    points: vec![(p.ms, floor(metric(&p.err)), "llvmpipe".into())],
+                });
+            }
+            let c = chart::Chart {
+                title: format!(
+                    "{name}: time vs {key} error, {0}x{0}-ray reference ({1}x{2})",
+                    a.reference, a.width, a.height
+                ),
+                x_label: "median frame time (ms)".into(),
+                y_label: label.into(),
+                log_x: true,
+                log_y,
+                series,
+                vlines: vec![],
+            };
+            let svg = a.out.join(format!(
+                "knobs-{}-{key}.svg",
+                name.replace([' ', '(', ')'], "")
+            ));
+            std::fs::write(&svg, c.to_svg()).map_err(|e| io(&svg, e))?;
+            eprintln!("tegula chart: wrote {}", svg.display());
+            front_of.push(pareto);
+        }
+        let none = vec![false; points.len()];
+        let (pc, pd) = (
+            front_of.first().unwrap_or(&none),
+            front_of.get(1).unwrap_or(&none),
+        );
+        let rows = points
+            .iter()
+            .zip(pc.iter().zip(pd))
+            .map(|(p, (&c, &d))| (p, c, d))
+            .chain(lp_point.iter().map(|p| (p, false, false)));
+        for (p, fc, fd) in rows {
+            let mark = match (fc, fd) {
+                (true, true) => "colour, depth",
+                (true, false) => "colour",
+                (false, true) => "depth",
+                _ => "",
+            };
+            let _ = writeln!(
+                table,
+                "| {name} | {} | {:.2} | {:.3} | {:.2} | {:.2e} | {:.2e} / {:.2e} | {mark} |",
+                p.setting,
+                p.ms,
+                p.err.rmse,
+                p.err.psnr_db,
+                p.err.coverage_error,
+                p.err.depth_error,
+                p.err.depth_error_p99,
+            );
+            let _ = writeln!(
+                json,
+                "{{\"model\":\"{name}\",\"setting\":\"{}\",\"median_ms\":{:.4},\"pareto_colour\":{fc},\"pareto_depth\":{fd},\"error\":{}}}",
+                p.setting,
+                p.ms,
+                p.err.to_json()
+            );
+        }
+    }
+    let md = a.out.join("knobs.md");
+    std::fs::write(&md, &table).map_err(|e| io(&md, e))?;
+    let jl = a.out.join("knobs.jsonl");
+    std::fs::write(&jl, &json).map_err(|e| io(&jl, e))?;
+    print!("{table}");
+    Ok(())
 }

@@ -27,7 +27,7 @@ use crate::shade::{
 };
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
-use crate::vertex::{transform, transform64, Vertices, Viewport, OUT_NONFINITE};
+use crate::vertex::{transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -52,7 +52,24 @@ pub struct RenderOptions {
     /// Cull point lights per tile (screen rectangle, depth range). Off, every pixel loops over
     /// every light: the reference that shows culling never drops a light that reaches a pixel.
     pub cull_lights: bool,
+    /// Fractional bits of snapped vertex coordinates, 4 to 8 (8, D3D11's rule, by default).
+    /// Fewer bits move vertices by up to `2^-(bits+1)` px.
+    pub subpixel_bits: u32,
+    /// How depth is computed and stored (see [`DepthFormat`]); the target's depth plane holds
+    /// the stored values, [`DepthFormat::to_view_depth`] turns them into distances.
+    pub depth: DepthFormat,
+    /// Samples per pixel: 1, or 4 for 4× multisampling on D3D's rotated grid. Every sample is
+    /// rasterized, depth-tested, g-buffered and lit on its own, and the lit colours are averaged
+    /// (in linear colour, with the background for uncovered samples) before encoding: normals
+    /// are never averaged. The target's depth is the mean stored depth of the samples that were
+    /// drawn (the clear value where none was; on a plane the four offsets cancel, so it is the
+    /// centre's depth up to rounding); its alpha is
+    /// `coverage · 255 + (1 − coverage) · background alpha`.
+    pub samples: u32,
 }
+
+/// D3D's standard 4× pattern (rotated grid), in 1/16 pixel from the pixel centre.
+pub const MSAA4_OFFSETS: [[i32; 2]; 4] = [[-2, -6], [6, -2], [-6, 2], [2, 6]];
 
 /// How opaque surfaces are shaded (transparent ones are always shaded forward, after them).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -77,6 +94,9 @@ impl Default for RenderOptions {
             shading: Shading::Deferred,
             cluster_lights: true,
             cull_lights: true,
+            subpixel_bits: limits::SUBPIXEL_BITS,
+            depth: DepthFormat::D32f,
+            samples: 1,
         }
     }
 }
@@ -92,6 +112,19 @@ impl RenderOptions {
                 limits::MAX_TILE_SIZE
             ));
         }
+        if !(4..=limits::SUBPIXEL_BITS).contains(&self.subpixel_bits) {
+            return Err(invalid!(
+                "{} sub-pixel bits are not supported: use 4 to {}",
+                self.subpixel_bits,
+                limits::SUBPIXEL_BITS
+            ));
+        }
+        if self.samples != 1 && self.samples != 4 {
+            return Err(invalid!(
+                "{} samples per pixel are not supported: use 1 or 4",
+                self.samples
+            ));
+        }
         if self.threads > 1024 {
             return Err(invalid!(
                 "{} threads is absurd (at most 1024)",
@@ -99,6 +132,32 @@ impl RenderOptions {
             ));
         }
         Ok(())
+    }
+
+    /// The viewport of a `w × h` frame through `camera` with these options.
+    pub fn viewport(&self, w: u32, h: u32, camera: &Camera) -> Viewport {
+        let vp = Viewport::with_subpixel_bits(w, h, self.subpixel_bits).with_depth(
+            self.depth,
+            camera.near,
+            camera.far,
+        );
+        if self.samples > 1 {
+            vp.with_sample_margin(6 * vp.one / 16)
+        } else {
+            vp
+        }
+    }
+
+    /// The sample positions in sub-pixel units of `vp`.
+    fn sample_shifts(&self, vp: &Viewport) -> Vec<[i32; 2]> {
+        if self.samples > 1 {
+            MSAA4_OFFSETS
+                .iter()
+                .map(|o| o.map(|v| v * vp.one / 16))
+                .collect()
+        } else {
+            vec![[0, 0]]
+        }
     }
 }
 
@@ -151,9 +210,26 @@ struct TileWorker {
     color: TileColor,
     lights: TileLights,
     transparent: Vec<(f32, u32, u32)>,
+    /// Multisampling: the sum of the samples' colours, of their stored depths where drawn,
+    /// and how many were drawn.
+    accum: TileColor,
+    depth_sum: Vec<f32>,
+    depth_n: Vec<f32>,
 }
 
 impl TileWorker {
+    /// Sizes and clears the multisample accumulators.
+    fn prepare_accum(&mut self, size: usize) {
+        if self.accum.planes[0].len() != size * size {
+            self.accum = TileColor::new(size);
+        }
+        self.accum.clear();
+        for d in [&mut self.depth_sum, &mut self.depth_n] {
+            d.clear();
+            d.resize(size * size, 0.0);
+        }
+    }
+
     fn new(size: usize) -> TileWorker {
         TileWorker {
             raster: TileRaster::new(size),
@@ -161,6 +237,9 @@ impl TileWorker {
             color: TileColor::new(size),
             lights: TileLights::default(),
             transparent: Vec::new(),
+            accum: TileColor::default(),
+            depth_sum: Vec::new(),
+            depth_n: Vec::new(),
         }
     }
 }
@@ -176,11 +255,16 @@ struct TileCtx<'a> {
     lights: &'a FrameLights,
     shading: Shading,
     cluster: bool,
+    /// Sample positions (sub-pixel units); one `[0, 0]` without multisampling.
+    shifts: &'a [[i32; 2]],
+    /// Stored value of the depth clear.
+    far: f32,
     /// Nanoseconds spent in the transparent pass, summed over tiles.
-    transparent_ns: std::sync::atomic::AtomicU64,
+    transparent_ns: &'a std::sync::atomic::AtomicU64,
 }
 
 impl<'a> TileCtx<'a> {
+    #[allow(clippy::too_many_arguments)]
     fn new(
         grid: TileGrid,
         tris: &'a FrameTris<'a>,
@@ -188,6 +272,8 @@ impl<'a> TileCtx<'a> {
         opts: &RenderOptions,
         lights: &'a FrameLights,
         shading: Shading,
+        shifts: &'a [[i32; 2]],
+        transparent_ns: &'a std::sync::atomic::AtomicU64,
     ) -> TileCtx<'a> {
         let scene = tris.scene;
         TileCtx {
@@ -200,7 +286,27 @@ impl<'a> TileCtx<'a> {
             lights,
             shading,
             cluster: opts.cluster_lights,
-            transparent_ns: Default::default(),
+            shifts,
+            far: tris.vp.depth.clear_value(),
+            transparent_ns,
+        }
+    }
+
+    /// This context with the triangles of one sample position.
+    fn with_tris<'b>(&'b self, tris: &'b FrameTris<'b>) -> TileCtx<'b> {
+        TileCtx {
+            grid: self.grid,
+            tris,
+            scene: self.scene,
+            layout: self.layout,
+            alpha: SceneAlpha { tris },
+            params: self.params,
+            lights: self.lights,
+            shading: self.shading,
+            cluster: self.cluster,
+            shifts: self.shifts,
+            far: self.far,
+            transparent_ns: self.transparent_ns,
         }
     }
 }
@@ -280,7 +386,7 @@ impl Renderer {
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
-            let (grid, n_chunks, mut stats) = self.front(scene, camera, w, h)?;
+            let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h)?;
             stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
             let t2 = Instant::now();
             self.lights.prepare(scene, camera, &grid, opts.cull_lights);
@@ -294,20 +400,30 @@ impl Renderer {
                 chunks: &self.chunks[..n_chunks],
                 scene,
                 verts: &self.verts,
-                vp: Viewport::new(w, h),
+                vp,
                 cull_back: opts.cull_back_faces,
+                shift: [0, 0],
             };
-            let ctx = TileCtx::new(grid, &tris, layout, &opts, &self.lights, opts.shading);
+            let shifts = opts.sample_shifts(&vp);
+            let transparent_ns = Default::default();
+            let ctx = TileCtx::new(
+                grid,
+                &tris,
+                layout,
+                &opts,
+                &self.lights,
+                opts.shading,
+                &shifts,
+                &transparent_ns,
+            );
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
             tiles
                 .into_par_iter()
                 .for_each_init(|| TileWorker::new(size), |wk, tt| run_tile(wk, tt, &ctx));
             stats.tile_time = t3.elapsed();
-            stats.transparent_cpu_time = Duration::from_nanos(
-                ctx.transparent_ns
-                    .load(std::sync::atomic::Ordering::Relaxed),
-            );
+            stats.transparent_cpu_time =
+                Duration::from_nanos(transparent_ns.load(std::sync::atomic::Ordering::Relaxed));
             Ok(stats)
         });
         r
@@ -315,13 +431,49 @@ impl Renderer {
 
     /// Renders with the reference ray caster instead of the rasterizer: one primary ray per
     /// pixel centre against `bvh` (built by [`Bvh::build`] for this scene), then the same
-    /// g-buffer, deferred shading and resolve as [`Renderer::render_into`].
+    /// g-buffer, deferred shading and resolve as [`Renderer::render_into`]. Depth is always
+    /// stored as [`DepthFormat::D32f`] window depth.
     pub fn raytrace_into(
         &mut self,
         scene: &Scene,
         bvh: &Bvh,
         camera: &Camera,
+        target: Target<'_>,
+    ) -> Result<FrameStats> {
+        self.raytrace_samples(scene, bvh, camera, target, 1, None)
+    }
+
+    /// The ground truth the knobs are measured against: `n × n` stratified rays per pixel
+    /// (jitter-free, at the centres of an `n × n` grid of cells), each shaded like
+    /// [`Renderer::raytrace_into`]'s, their linear colours averaged (background for misses)
+    /// before encoding. Alpha is `coverage · 255 + (1 − coverage) · background alpha`, as
+    /// multisampling resolves it. Returns the view depth (distance along the view axis) of the
+    /// ray through each pixel's centre, `NaN` where it hits nothing. `n` is 1 to 64.
+    pub fn reference_into(
+        &mut self,
+        scene: &Scene,
+        bvh: &Bvh,
+        camera: &Camera,
+        target: Target<'_>,
+        n: u32,
+    ) -> Result<Vec<f32>> {
+        if !(1..=64).contains(&n) {
+            return Err(invalid!("{n}×{n} reference samples: use 1 to 64 per side"));
+        }
+        let (w, h) = (target.width as usize, target.height as usize);
+        let mut view = vec![f32::NAN; w * h];
+        self.raytrace_samples(scene, bvh, camera, target, n, Some(&mut view))?;
+        Ok(view)
+    }
+
+    fn raytrace_samples(
+        &mut self,
+        scene: &Scene,
+        bvh: &Bvh,
+        camera: &Camera,
         mut target: Target<'_>,
+        n: u32,
+        view_out: Option<&mut [f32]>,
     ) -> Result<FrameStats> {
         let (w, h) = (target.width, target.height);
         crate::target::validate_size(w, h)?;
@@ -348,19 +500,54 @@ impl Renderer {
                 verts: &self.verts,
                 vp: Viewport::new(w, h),
                 cull_back: opts.cull_back_faces,
+                shift: [0, 0],
             };
-            let ctx = TileCtx::new(grid, &tris, layout, &opts, &self.lights, Shading::Deferred);
+            let shifts = [[0, 0]];
+            let transparent_ns = Default::default();
+            let ctx = TileCtx::new(
+                grid,
+                &tris,
+                layout,
+                &opts,
+                &self.lights,
+                Shading::Deferred,
+                &shifts,
+                &transparent_ns,
+            );
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
-            tiles.into_par_iter().for_each_init(
-                || TileWorker::new(size),
-                |wk, mut tt| {
-                    let rect = grid.rect(tt.index);
-                    raycast_tile(wk, &rect, scene, bvh, &rays, layout);
-                    deferred_shade(wk, &ctx, tt.index);
-                    resolve(wk, &mut tt, &ctx);
-                },
-            );
+            let views: Vec<Vec<f32>> = tiles
+                .into_par_iter()
+                .map_init(
+                    || TileWorker::new(size),
+                    |wk, mut tt| {
+                        let rect = grid.rect(tt.index);
+                        let mut view = vec![f32::NAN; size * size];
+                        if n == 1 {
+                            raycast_tile(wk, &rect, scene, bvh, &rays, layout, [0.5; 2], &mut view);
+                            deferred_shade(wk, &ctx, tt.index);
+                        } else {
+                            let bg = ctx.params.background.map(|b| ctx.params.encoding.decode(b));
+                            wk.prepare_accum(size);
+                            let mut scratch = vec![f32::NAN; size * size];
+                            for k in 0..n * n {
+                                let o = [k % n, k / n].map(|i| (i as f64 + 0.5) / n as f64);
+                                raycast_tile(wk, &rect, scene, bvh, &rays, layout, o, &mut scratch);
+                                deferred_shade(wk, &ctx, tt.index);
+                                accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
+                            }
+                            raycast_tile(wk, &rect, scene, bvh, &rays, layout, [0.5; 2], &mut view);
+                            average(&mut wk.color, &wk.accum, &rect, size, n * n);
+                        }
+                        resolve(wk, &mut tt, &ctx, None, n > 1);
+                        view
+                    },
+                )
+                .collect();
+            if let Some(out) = view_out {
+                let all = assemble(&grid, &views, f32::NAN);
+                out.copy_from_slice(&all);
+            }
             Ok(FrameStats {
                 tiles: grid.count(),
                 gbuffer_bytes_per_pixel: layout.bytes_per_pixel(),
@@ -393,8 +580,8 @@ impl Renderer {
     ) -> Result<Vec<u32>> {
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
-            let (grid, n_chunks, _) = self.front(scene, camera, width, height)?;
-            let tris = self.frame_tris(scene, n_chunks, width, height);
+            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height)?;
+            let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<u32>> = (0..grid.count())
                 .into_par_iter()
@@ -431,8 +618,8 @@ impl Renderer {
     ) -> Result<Vec<bool>> {
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
-            let (grid, n_chunks, _) = self.front(scene, camera, width, height)?;
-            let tris = self.frame_tris(scene, n_chunks, width, height);
+            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height)?;
+            let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
             let alpha = SceneAlpha { tris: &tris };
             let tiles: Vec<Vec<bool>> = (0..grid.count())
@@ -451,7 +638,8 @@ impl Renderer {
                     for (ci, chunk) in tris.chunks.iter().enumerate() {
                         for &r in chunk.bin(tile) {
                             if let Some((t, id)) = tris.setup(ci, r) {
-                                mark_partial(&rect, &t, id, &raster, tol_px * 256.0, &mut mask);
+                                let tol = tol_px * vp.one as f64;
+                                mark_partial(&rect, &t, id, &raster, tol, &mut mask);
                             }
                         }
                     }
@@ -462,19 +650,14 @@ impl Renderer {
         })
     }
 
-    fn frame_tris<'a>(
-        &'a self,
-        scene: &'a Scene,
-        n_chunks: usize,
-        w: u32,
-        h: u32,
-    ) -> FrameTris<'a> {
+    fn frame_tris<'a>(&'a self, scene: &'a Scene, n_chunks: usize, vp: Viewport) -> FrameTris<'a> {
         FrameTris {
             chunks: &self.chunks[..n_chunks],
             scene,
             verts: &self.verts,
-            vp: Viewport::new(w, h),
+            vp,
             cull_back: self.opts.cull_back_faces,
+            shift: [0, 0],
         }
     }
 
@@ -485,11 +668,11 @@ impl Renderer {
         camera: &Camera,
         w: u32,
         h: u32,
-    ) -> Result<(TileGrid, usize, FrameStats)> {
+    ) -> Result<(TileGrid, Viewport, usize, FrameStats)> {
         crate::target::validate_size(w, h)?;
         camera.validate()?;
         validate_cheap(scene)?;
-        let vp = Viewport::new(w, h);
+        let vp = self.opts.viewport(w, h, camera);
         let grid = TileGrid::new(w, h, self.opts.tile_size);
         let m = camera.eye_relative_clip(w as f32 / h as f32);
         let mut stats = FrameStats {
@@ -542,7 +725,7 @@ impl Renderer {
         for c in &self.chunks[..n_chunks] {
             stats.front += c.stats;
         }
-        Ok((grid, n_chunks, stats))
+        Ok((grid, vp, n_chunks, stats))
     }
 }
 
@@ -654,6 +837,7 @@ fn front_end(
     let (vp, grid, cull_back, mat_flags) = (&fp.vp, &fp.grid, fp.cull_back, fp.mat_flags);
     let (eye, eye_rel_clip) = (fp.eye, &fp.eye_rel_clip);
     chunk.clear();
+    chunk.sample_slack = (vp.sample_margin > 0) as i32;
     let nv = v.screen.len();
     let mut poly = Polygon::default();
     let mut st = FrontStats::default();
@@ -739,7 +923,8 @@ fn front_end(
     chunk.stats.bin_entries = bins;
 }
 
-/// The tile phase of one tile: opaque pass (deferred or forward), transparent pass, resolve.
+/// The tile phase of one tile: per sample position the opaque pass (deferred or forward) and
+/// the transparent pass, then the resolve.
 fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     let tile = tt.index;
     let rect = c.grid.rect(tile);
@@ -754,12 +939,74 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
         }
         if let Some(depth) = tt.depth.as_mut() {
             for row in depth.iter_mut() {
-                row.fill(1.0);
+                row.fill(c.far);
             }
         }
         return;
     }
-    wk.raster.clear();
+    if c.shifts.len() == 1 {
+        draw_tile(wk, c, tile, &rect);
+        resolve(wk, &mut tt, c, None, false);
+        return;
+    }
+    let size = c.grid.tile as usize;
+    let bg = c.params.background.map(|b| c.params.encoding.decode(b));
+    wk.prepare_accum(size);
+    for &shift in c.shifts {
+        let tris = c.tris.with_shift(shift);
+        let cs = c.with_tris(&tris);
+        draw_tile(wk, &cs, tile, &rect);
+        accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
+        let depth: &[f32] = bytemuck::cast_slice(&wk.raster.depth);
+        for ((s, n), &d) in wk.depth_sum.iter_mut().zip(&mut wk.depth_n).zip(depth) {
+            // The clear value never passes LESS, so any other value was drawn.
+            if d != c.far {
+                *s += d;
+                *n += 1.0;
+            }
+        }
+    }
+    average(&mut wk.color, &wk.accum, &rect, size, c.shifts.len() as u32);
+    let mut depth = std::mem::take(&mut wk.depth_sum);
+    for (s, &n) in depth.iter_mut().zip(&wk.depth_n) {
+        *s = if n > 0.0 { *s / n } else { c.far };
+    }
+    resolve(wk, &mut tt, c, Some(&depth), true);
+    wk.depth_sum = depth;
+}
+
+/// Adds one sample's colour to the sums: lit colour where something was drawn, the background
+/// elsewhere; coverage counts drawn samples.
+fn accumulate(sum: &mut TileColor, one: &TileColor, rect: &TileRect, size: usize, bg: [f32; 4]) {
+    let [sr, sg, sb, sa] = &mut sum.planes;
+    let [r, g, b, a] = &one.planes;
+    for y in 0..rect.h as usize {
+        for i in y * size..y * size + rect.w as usize {
+            let hit = a[i] > 0.0;
+            sr[i] += if hit { r[i] } else { bg[0] };
+            sg[i] += if hit { g[i] } else { bg[1] };
+            sb[i] += if hit { b[i] } else { bg[2] };
+            sa[i] += if hit { 1.0 } else { 0.0 };
+        }
+    }
+}
+
+/// The mean of `n` accumulated samples: colour, and coverage in `a`.
+fn average(out: &mut TileColor, sum: &TileColor, rect: &TileRect, size: usize, n: u32) {
+    let inv = 1.0 / n as f32;
+    for (o, s) in out.planes.iter_mut().zip(&sum.planes) {
+        for y in 0..rect.h as usize {
+            for i in y * size..y * size + rect.w as usize {
+                o[i] = s[i] * inv;
+            }
+        }
+    }
+}
+
+/// One sample position's opaque and transparent passes over a tile, into `wk.color`.
+fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
+    let rect = *rect;
+    wk.raster.clear_to(c.far);
     match c.shading {
         Shading::Deferred => {
             for (ci, chunk) in c.tris.chunks.iter().enumerate() {
@@ -813,7 +1060,6 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
             std::sync::atomic::Ordering::Relaxed,
         );
     }
-    resolve(wk, &mut tt, c);
 }
 
 /// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie
@@ -914,33 +1160,42 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
     let size = wk.raster.size();
     let bg = c.params.background.map(|b| c.params.encoding.decode(b));
     for &(_, ci, l) in &wk.transparent {
-        let chunk = &c.tris.chunks[ci as usize];
-        let attr = &chunk.attrs[l as usize];
+        let Some((tri, attr)) = c.tris.stored(ci as usize, l) else {
+            continue;
+        };
+        let attr = &attr;
         let opacity = c.scene.materials[c.scene.material_of(attr.src as usize) as usize].opacity;
         let id = stored_id(ci as usize, l);
         let data = TriData::new(c.scene, c.layout, attr.src as usize);
         let (color, lights) = (&mut wk.color, &wk.lights);
-        wk.raster
-            .test_each(rect, &chunk.tris[l as usize], id, &c.alpha, |x, y, _| {
-                let src = shade_fragment(c, lights, attr, &data, rect, x, y);
-                let i = y * size + x;
-                let dst = color.get(i);
-                let under = if dst[3] > 0.0 {
-                    [dst[0], dst[1], dst[2]]
-                } else {
-                    [bg[0], bg[1], bg[2]]
-                };
-                let mut out = [0.0, 0.0, 0.0, 1.0];
-                for k in 0..3 {
-                    out[k] = opacity * src[k] + (1.0 - opacity) * under[k];
-                }
-                color.set(i, out);
-            });
+        wk.raster.test_each(rect, &tri, id, &c.alpha, |x, y, _| {
+            let src = shade_fragment(c, lights, attr, &data, rect, x, y);
+            let i = y * size + x;
+            let dst = color.get(i);
+            let under = if dst[3] > 0.0 {
+                [dst[0], dst[1], dst[2]]
+            } else {
+                [bg[0], bg[1], bg[2]]
+            };
+            let mut out = [0.0, 0.0, 0.0, 1.0];
+            for k in 0..3 {
+                out[k] = opacity * src[k] + (1.0 - opacity) * under[k];
+            }
+            color.set(i, out);
+        });
     }
 }
 
-/// Encodes the tile's colour into the target, and copies its depth.
-fn resolve(wk: &mut TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>) {
+/// Encodes the tile's colour into the target, and copies its depth (`depth`, else the raster's).
+/// With `coverage_alpha`, `a` is a coverage fraction and alpha is blended with the
+/// background's by it.
+fn resolve(
+    wk: &mut TileWorker,
+    tt: &mut TileTarget<'_>,
+    c: &TileCtx<'_>,
+    depth: Option<&[f32]>,
+    coverage_alpha: bool,
+) {
     let size = c.grid.tile as usize;
     let bg = c.params.background;
     let enc = c.params.encoding;
@@ -986,15 +1241,28 @@ fn resolve(wk: &mut TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>) {
             }
         }
     }
-    if let Some(depth) = tt.depth.as_mut() {
-        let tile_depth: &[f32] = bytemuck::cast_slice(&wk.raster.depth);
-        for (y, row) in depth.iter_mut().enumerate() {
+    if coverage_alpha && bg[3] != 255 {
+        for (y, row) in tt.color.iter_mut().enumerate() {
+            for (x, px) in row.iter_mut().enumerate() {
+                let cov = a[y * size + x].clamp(0.0, 1.0);
+                if cov > 0.0 && cov < 1.0 {
+                    px[3] = (cov * 255.0 + (1.0 - cov) * bg[3] as f32).round() as u8;
+                }
+            }
+        }
+    }
+    if let Some(out) = tt.depth.as_mut() {
+        let tile_depth: &[f32] = depth.unwrap_or(bytemuck::cast_slice(&wk.raster.depth));
+        for (y, row) in out.iter_mut().enumerate() {
             row.copy_from_slice(&tile_depth[y * size..y * size + row.len()]);
         }
     }
 }
 
-/// Primary rays of one tile into its raster buffers and g-buffer.
+/// Primary rays of one tile into its raster buffers and g-buffer, through position `offset`
+/// (in pixels from the top-left corner; `[0.5, 0.5]` is the centre) of every pixel. `view`
+/// receives each ray's view depth, NaN for a miss.
+#[allow(clippy::too_many_arguments)]
 fn raycast_tile(
     wk: &mut TileWorker,
     rect: &TileRect,
@@ -1002,16 +1270,24 @@ fn raycast_tile(
     bvh: &Bvh,
     rays: &RayFrame,
     layout: GBufferLayout,
+    offset: [f64; 2],
+    view: &mut [f32],
 ) {
     wk.raster.clear();
     wk.gbuf.prepare(layout);
     let size = wk.raster.size();
+    let (ox, oy) = (offset[0] - 0.5, offset[1] - 0.5);
     for y in 0..rect.h as usize {
         for x in 0..rect.w as usize {
-            let (px, py) = (rect.x0 as f64 + x as f64, rect.y0 as f64 + y as f64);
+            let (px, py) = (
+                rect.x0 as f64 + x as f64 + ox,
+                rect.y0 as f64 + y as f64 + oy,
+            );
             let dir = rays.dir0 + rays.dx * px + rays.dy * py;
+            view[y * size + x] = f32::NAN;
             // The ray is scaled so that t is the view depth: hits between near and far count.
             if let Some(h) = bvh.intersect(scene, rays.eye, dir, rays.near, rays.far) {
+                view[y * size + x] = h.t as f32;
                 let z_ndc = -rays.p22 + rays.p32 / h.t;
                 let depth = ((z_ndc * 0.5 + 0.5) as f32).clamp(0.0, 1.0);
                 wk.raster.set(x, y, depth, h.src);

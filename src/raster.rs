@@ -13,7 +13,7 @@
 //! 32-bit edge value stays below `2^31`.
 
 use crate::binning::TileRect;
-use crate::setup::{TriSetup, FLAG_ALPHA_TEST};
+use crate::setup::{TriSetup, FLAG_ALPHA_TEST, FLAG_UNORM_DEPTH};
 use wide::{f32x8, i32x8, CmpGt, CmpLt};
 
 /// Lanes per SIMD step (pixels of one row of a block).
@@ -65,9 +65,14 @@ impl TileRaster {
         self.size
     }
 
-    /// Resets depth to the far plane and visibility to "none".
+    /// Resets depth to the far plane (window depth 1) and visibility to "none".
     pub fn clear(&mut self) {
-        self.depth.fill(f32x8::splat(1.0));
+        self.clear_to(1.0);
+    }
+
+    /// Resets depth to `far` (the depth format's clear value) and visibility to "none".
+    pub fn clear_to(&mut self, far: f32) {
+        self.depth.fill(f32x8::splat(far));
         self.vis.fill(i32x8::splat(NO_TRIANGLE as i32));
     }
 
@@ -271,7 +276,9 @@ pub fn mark_partial(
             0.0
         }
     });
-    let slope = (t.z.dx.abs() + t.z.dy.abs()) * 8.0 / 256.0;
+    let slope = (t.z.dx.abs() + t.z.dy.abs()) * 8.0 / (1u32 << t.subpixel_bits()) as f32
+        // A unorm format rounds to whole steps: values one step apart may tie.
+        + if t.flags & FLAG_UNORM_DEPTH != 0 { 1.0 } else { 0.0 };
     for py in y0..=y1 {
         for px in x0..=x1 {
             let d = [0, 1, 2].map(|k| t.edge_exact(k, px, py) as f64 * scale[k]);
@@ -346,6 +353,7 @@ fn walk(
     let zmax = f32x8::splat(t.zmax);
     let zc = f32x8::splat(t.z.c);
     let zdx = f32x8::splat(t.z.dx);
+    let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
     let mut by = ly0;
     while by <= ly1 {
         let j0 = r.y0 + by - by0;
@@ -390,7 +398,10 @@ fn walk(
                     }
                     let py = r.y0 + row;
                     let fy = py as f32 - t.y_ref;
-                    let z = (zrow + f32x8::splat(t.z.dy * fy)).max(zmin).min(zmax);
+                    let mut z = (zrow + f32x8::splat(t.z.dy * fy)).max(zmin).min(zmax);
+                    if unorm {
+                        z = z.round();
+                    }
                     f(row as usize * gpr + g, px0, py, cov, z);
                 }
             }

@@ -23,7 +23,6 @@
 //! `⌊(K + bias)/256⌋` (an arithmetic shift) and the steps (see [`TriSetup::edge_at`]).
 
 use crate::clip::ClipVertex;
-use crate::limits::SUBPIXEL_ONE;
 use crate::vertex::{ScreenVertex, Viewport};
 use glam::Vec3;
 
@@ -68,7 +67,7 @@ pub struct TriSetup {
     pub x_ref: f32,
     /// See [`TriSetup::x_ref`].
     pub y_ref: f32,
-    /// `FLAG_*` bits.
+    /// `FLAG_*` bits; bits 24..31 hold the sub-pixel bits of the snapped coordinates.
     pub flags: u32,
 }
 
@@ -79,12 +78,15 @@ pub const FLAG_FRONT: u32 = 2;
 /// The triangle's material is partly transparent: it is drawn in the forward pass after opaque
 /// shading, blended back to front.
 pub const FLAG_TRANSPARENT: u32 = 4;
+/// Depth is stored unsigned normalized: the interpolated value (already scaled to `2^n − 1`) is
+/// rounded to an integer per sample before the test.
+pub const FLAG_UNORM_DEPTH: u32 = 8;
 
 impl TriSetup {
     /// Edge `k`'s value at pixel `(px, py)` in per-pixel units; covered iff all three are >= 0.
     #[inline]
     pub fn edge_at(&self, k: usize, px: i32, py: i32) -> i64 {
-        (self.k0[k] >> crate::limits::SUBPIXEL_BITS)
+        (self.k0[k] >> self.subpixel_bits())
             + self.a[k] as i64 * px as i64
             + self.b[k] as i64 * py as i64
     }
@@ -94,7 +96,14 @@ impl TriSetup {
     #[inline]
     pub fn edge_exact(&self, k: usize, px: i32, py: i32) -> i64 {
         self.k0[k]
-            + SUBPIXEL_ONE as i64 * (self.a[k] as i64 * px as i64 + self.b[k] as i64 * py as i64)
+            + (1i64 << self.subpixel_bits())
+                * (self.a[k] as i64 * px as i64 + self.b[k] as i64 * py as i64)
+    }
+
+    /// Fractional bits of the vertices this set-up was made from.
+    #[inline(always)]
+    pub fn subpixel_bits(&self) -> u32 {
+        self.flags >> 24
     }
 
     /// Whether pixel `(px, py)` is covered (the scalar reference of the SIMD rasterizer).
@@ -107,12 +116,33 @@ impl TriSetup {
             && (0..3).all(|k| self.edge_at(k, px, py) >= 0)
     }
 
-    /// The interpolated, clamped depth at pixel `(px, py)`.
+    /// The interpolated, clamped (and for unorm formats rounded) depth at pixel `(px, py)`.
     #[inline]
     pub fn depth_at(&self, px: i32, py: i32) -> f32 {
-        self.z
+        let z = self
+            .z
             .eval(px as f32 - self.x_ref, py as f32 - self.y_ref)
-            .clamp(self.zmin, self.zmax)
+            .clamp(self.zmin, self.zmax);
+        if self.flags & FLAG_UNORM_DEPTH != 0 {
+            z.round_ties_even()
+        } else {
+            z
+        }
+    }
+
+    /// The same triangle sampled `(dx, dy)` sub-pixel units away from every pixel centre (a
+    /// multisample position). Exact: the edge constants move by `a·dx + b·dy`, and the planes'
+    /// reference point by a multiple of `1/16` pixel, which f32 holds exactly. The pixel box
+    /// already includes the viewport's sample margin.
+    #[inline]
+    pub fn shifted(mut self, dx: i32, dy: i32) -> TriSetup {
+        for k in 0..3 {
+            self.k0[k] += self.a[k] as i64 * dx as i64 + self.b[k] as i64 * dy as i64;
+        }
+        let inv_one = 1.0 / (1i32 << self.subpixel_bits()) as f32;
+        self.x_ref -= dx as f32 * inv_one;
+        self.y_ref -= dy as f32 * inv_one;
+        self
     }
 }
 
@@ -136,6 +166,16 @@ pub struct TriAttr {
 }
 
 impl TriAttr {
+    /// The planes sampled `(dx, dy)` sub-pixel units (of `one` per pixel) away from pixel
+    /// centres, as [`TriSetup::shifted`].
+    #[inline]
+    pub fn shifted(mut self, dx: i32, dy: i32, one: i32) -> TriAttr {
+        let inv_one = 1.0 / one as f32;
+        self.x_ref -= dx as f32 * inv_one;
+        self.y_ref -= dy as f32 * inv_one;
+        self
+    }
+
     /// Perspective-correct weights `(β0, β1, β2)` of the source corners and the clip `w` at a
     /// pixel.
     #[inline]
@@ -240,13 +280,15 @@ pub fn classify(
     } else {
         area
     };
-    // Pixel box: pixels whose centre lies in the snapped vertices' box.
-    let one = SUBPIXEL_ONE;
+    // Pixel box: pixels whose centre lies in the snapped vertices' box (grown by the sample
+    // margin when multisampling).
+    let one = vp.one;
     let half = one / 2;
-    let xmin = v0.s.x.min(v1.s.x).min(v2.s.x);
-    let xmax = v0.s.x.max(v1.s.x).max(v2.s.x);
-    let ymin = v0.s.y.min(v1.s.y).min(v2.s.y);
-    let ymax = v0.s.y.max(v1.s.y).max(v2.s.y);
+    let m = vp.sample_margin;
+    let xmin = v0.s.x.min(v1.s.x).min(v2.s.x) - m;
+    let xmax = v0.s.x.max(v1.s.x).max(v2.s.x) + m;
+    let ymin = v0.s.y.min(v1.s.y).min(v2.s.y) - m;
+    let ymax = v0.s.y.max(v1.s.y).max(v2.s.y) + m;
     let x0 = (vp.cx + ceil_div(xmin - half, one)).max(0);
     let x1 = (vp.cx + (xmax - half).div_euclid(one)).min(vp.width as i32 - 1);
     let y0 = (vp.cy + ceil_div(ymin - half, one)).max(0);
@@ -276,15 +318,15 @@ struct Planes {
 }
 
 impl Planes {
-    fn new(c: &Classified) -> Planes {
-        let inv_one = 1.0 / SUBPIXEL_ONE as f32;
+    fn new(c: &Classified, one: i32) -> Planes {
+        let inv_one = 1.0 / one as f32;
         let [v0, v1, v2] = c.v;
         Planes {
             e1x: (v1.s.x - v0.s.x) as f32 * inv_one,
             e1y: (v1.s.y - v0.s.y) as f32 * inv_one,
             e2x: (v2.s.x - v0.s.x) as f32 * inv_one,
             e2y: (v2.s.y - v0.s.y) as f32 * inv_one,
-            inv_area: (SUBPIXEL_ONE as f32 * SUBPIXEL_ONE as f32) / c.area as f32,
+            inv_area: (one as f32 * one as f32) / c.area as f32,
         }
     }
     #[inline]
@@ -301,13 +343,20 @@ impl Planes {
 /// The rasterizer's part of set-up: edge equations with the fill-rule bias, the depth plane.
 #[inline]
 pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
-    let one = SUBPIXEL_ONE;
+    let one = vp.one;
     let half = one / 2;
     let [v0, v1, v2] = c.v;
     let verts = [v0.s, v1.s, v2.s];
     let mut t = TriSetup {
         bbox: c.bbox,
-        flags: flags | if c.front { FLAG_FRONT } else { 0 },
+        flags: flags
+            | if c.front { FLAG_FRONT } else { 0 }
+            | if vp.depth.unorm_scale().is_some() {
+                FLAG_UNORM_DEPTH
+            } else {
+                0
+            }
+            | (vp.bits << 24),
         ..TriSetup::default()
     };
     let ox = (half - vp.cx * one) as i64;
@@ -329,7 +378,7 @@ pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
     let inv_one = 1.0 / one as f32;
     t.x_ref = vp.cx as f32 + v0.s.x as f32 * inv_one - 0.5;
     t.y_ref = vp.cy as f32 + v0.s.y as f32 * inv_one - 0.5;
-    t.z = Planes::new(c).plane(v0.s.z, v1.s.z, v2.s.z);
+    t.z = Planes::new(c, one).plane(v0.s.z, v1.s.z, v2.s.z);
     t.zmin = v0.s.z.min(v1.s.z).min(v2.s.z);
     t.zmax = v0.s.z.max(v1.s.z).max(v2.s.z);
     t
@@ -339,7 +388,7 @@ pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
 #[inline]
 pub fn attr_setup(c: &Classified, t: &TriSetup, src: u32) -> TriAttr {
     let [v0, v1, v2] = c.v;
-    let p = Planes::new(c);
+    let p = Planes::new(c, 1 << t.subpixel_bits());
     let (w0, w1, w2) = (v0.s.inv_w, v1.s.inv_w, v2.s.inv_w);
     TriAttr {
         src,
@@ -373,10 +422,11 @@ pub fn attr_from_corners(v: [SetupVertex; 3], vp: &Viewport, src: u32) -> Option
         front,
         bbox: [0; 4],
     };
-    let inv_one = 1.0 / SUBPIXEL_ONE as f32;
+    let inv_one = 1.0 / vp.one as f32;
     let t = TriSetup {
         x_ref: vp.cx as f32 + v0.s.x as f32 * inv_one - 0.5,
         y_ref: vp.cy as f32 + v0.s.y as f32 * inv_one - 0.5,
+        flags: vp.bits << 24,
         ..TriSetup::default()
     };
     Some(attr_setup(&c, &t, src))

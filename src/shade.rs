@@ -195,6 +195,7 @@ impl FrameLights {
 }
 
 /// Per-frame constants of the shader.
+#[derive(Clone, Copy)]
 pub struct ShadeParams<'a> {
     /// The scene (materials, lights).
     pub scene: &'a Scene,

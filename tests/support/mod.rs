@@ -61,3 +61,6 @@ pub fn read_png(path: &std::path::Path) -> (u32, u32, Vec<[u8; 4]>) {
     let (w, h) = img.dimensions();
     (w, h, img.pixels().map(|p| p.0).collect())
 }
+
+pub mod naive;
+pub mod sweeps;
