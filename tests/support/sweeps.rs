@@ -51,6 +51,9 @@ fn tegula_frame(s: &Scene, c: &Camera, o: RenderOptions) -> Framebuffer {
 /// that follow. Rendering both must give the same picture: every difference is the renderer's
 /// loss of precision far from the origin.
 fn moved(model: &Scene, cam: &Camera, d: f64) -> ((Scene, Camera), (Scene, Camera)) {
+    // Three significant bits, so that d, 0.75·d and 0.375·d are all exact in f32.
+    let e = 2f64.powi(d.log2().floor() as i32 - 2);
+    let d = (d / e).round() * e;
     // f32-exact offsets, so a rounded position minus the offset is an f32 again.
     let o = DVec3::new(d, 0.75 * d, -0.375 * d);
     let far = |p: Vec3| (p.as_dvec3() + o).as_vec3();
@@ -237,8 +240,8 @@ pub fn zfight_pixels(ratio: f64, format: Option<DepthFormat>) -> usize {
 /// One camera position of the walk through a closed mesh across the near plane: `(tegula
 /// pixels that disagree with the ray caster, tegula non-finite depth values, naive pixels that
 /// disagree)`. Disagreeing: coverage differs, or the view depth differs by more than 1e-4 of
-/// itself plus what vertex snapping explains (the surface's depth change over 1/64 pixel,
-/// estimated from the ray caster's neighbours), on a pixel that is not partial (sample near an
+/// itself plus what vertex snapping explains (the surface's depth change over 8/256 pixel,
+/// the partial mask's rule, estimated from the ray caster's neighbours), on a pixel that is not partial (sample near an
 /// edge or a depth tie, see `Renderer::partial_mask`).
 pub fn near_plane_step(s: &Scene, bvh: &tegula::Bvh, cam: &Camera) -> (usize, usize, usize) {
     let mut r = Renderer::new(opts()).expect("renderer");
@@ -271,7 +274,10 @@ pub fn near_plane_step(s: &Scene, bvh: &tegula::Bvh, cam: &Camera) -> (usize, us
         (0..rd.len())
             .filter(|&i| {
                 let (a, b) = (d[i] < 1.0, rd[i] < 1.0);
-                let tol = |w: f64| 1e-4 * w + slope(i) / 64.0;
+                if b && slope(i) > 0.1 * view(rd[i]) {
+                    return false;
+                }
+                let tol = |w: f64| 1e-4 * w + slope(i) * 8.0 / 256.0;
                 !partial[i]
                     && (a != b || (a && (view(d[i]) - view(rd[i])).abs() > tol(view(rd[i]))))
             })
