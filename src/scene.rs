@@ -10,6 +10,11 @@ use crate::limits;
 use glam::{Vec2, Vec3};
 
 /// An 8-bit RGBA texture, stored top row first, colour channels sRGB-encoded.
+///
+/// Build it with [`Texture::new`]. Its mip chain ([`Texture::mip_levels`]) is derived from
+/// `texels` the first time it is needed (a [`crate::texture::Filter::Mip`] frame) and kept with
+/// the texture; after editing the fields of a texture that was rendered with mip-mapping, call
+/// [`Texture::invalidate_mips`].
 #[derive(Clone, Debug)]
 pub struct Texture {
     /// Width in texels (at least 1).
@@ -20,6 +25,8 @@ pub struct Texture {
     pub texels: Vec<[u8; 4]>,
     /// Where it came from, for messages.
     pub name: String,
+    /// Mip levels 1.., built on first use.
+    mips: crate::texture::MipCache,
 }
 
 impl Texture {
@@ -45,7 +52,21 @@ impl Texture {
             height,
             texels,
             name: name.to_string(),
+            mips: Default::default(),
         })
+    }
+
+    /// Mip levels 1.. down to 1×1 (level 0 is the texture itself): box-filtered in linear
+    /// colour, see [`crate::texture::sample_mip`]. Built on the first call and kept (a clone
+    /// copies it); empty for a 1×1 texture.
+    pub fn mip_levels(&self) -> &[crate::texture::MipLevel] {
+        self.mips.get(self)
+    }
+
+    /// Drops the mip chain so that the next [`Texture::mip_levels`] rebuilds it from the current
+    /// texels (needed only after editing the fields of a texture already mip-mapped).
+    pub fn invalidate_mips(&mut self) {
+        self.mips = Default::default();
     }
 
     /// True when some texel's alpha is below 255 (so the texture can cut holes).

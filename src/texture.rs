@@ -1,5 +1,6 @@
-//! Texture sampling and colour encoding: bilinear filtering with wrap-around addressing, sRGB
-//! decoding of colour texels, and the output transfer functions.
+//! Texture sampling and colour encoding: nearest, bilinear and trilinear mip-mapped filtering
+//! ([`Filter`]) with wrap-around addressing, sRGB decoding of colour texels, and the output
+//! transfer functions.
 
 use crate::scene::Texture;
 use glam::{Vec2, Vec4};
@@ -95,46 +96,274 @@ pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -
     out.map(|v| (v as u32).to_le_bytes())
 }
 
-/// Bilinear sample with wrap-around addressing at OBJ texture coordinates (`v = 0` is the
-/// image's bottom row). Colour comes back linear (decoded from sRGB); alpha as stored / 255.
-pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
+/// How colour textures are looked up (the render option [`crate::RenderOptions::filter`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Filter {
+    /// The texel whose square contains the coordinate ([`sample_nearest`]).
+    Nearest,
+    /// Bilinear interpolation of the four nearest texels of the full-size image
+    /// ([`sample_bilinear`]).
+    #[default]
+    Bilinear,
+    /// Trilinear mip-mapping ([`sample_mip`]): bilinear in the two mip levels around the
+    /// pixel's level of detail, blended linearly. Only minification differs from `Bilinear`.
+    Mip,
+}
+
+impl Filter {
+    /// Every filter, in the order of their names.
+    pub const ALL: [Filter; 3] = [Filter::Nearest, Filter::Bilinear, Filter::Mip];
+
+    /// The filter called `name` (`nearest`, `bilinear` or `mip`, lower case), if any.
+    pub fn parse(name: &str) -> Option<Filter> {
+        Filter::ALL.into_iter().find(|f| f.name() == name)
+    }
+
+    /// The filter's name, as [`Filter::parse`] reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Filter::Nearest => "nearest",
+            Filter::Bilinear => "bilinear",
+            Filter::Mip => "mip",
+        }
+    }
+}
+
+/// One reduced level of a texture's mip chain (level 0, the full-size image, is the
+/// [`Texture`] itself): RGBA8 texels, top row first, colour sRGB-encoded like the texture's.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MipLevel {
+    /// Width in texels (at least 1).
+    pub width: u32,
+    /// Height in texels (at least 1).
+    pub height: u32,
+    /// `width * height` texels, row 0 = the image's top row.
+    pub texels: Vec<[u8; 4]>,
+}
+
+/// A texture's mip levels 1.., built from its texels the first time they are needed.
+#[derive(Clone, Default)]
+pub(crate) struct MipCache(OnceLock<Vec<MipLevel>>);
+
+impl MipCache {
+    /// The levels of `t` (built now if this is the first call).
+    #[inline]
+    pub(crate) fn get(&self, t: &Texture) -> &[MipLevel] {
+        self.0.get_or_init(|| build_mip_chain(t))
+    }
+}
+
+impl std::fmt::Debug for MipCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0.get() {
+            Some(l) => write!(f, "MipCache({} levels)", l.len()),
+            None => write!(f, "MipCache(not built)"),
+        }
+    }
+}
+
+/// Linear value → sRGB byte, exactly (the mip chain is built once, so no table).
+fn encode_srgb_exact(c: f32) -> u8 {
+    let c = if c.is_finite() {
+        c.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let s = if c <= 0.0031308 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0).round().clamp(0.0, 255.0) as u8
+}
+
+/// Box-filter weights along one axis from `n` texels down to `m = max(1, n / 2)`: output texel
+/// `i` covers source interval `[i·n/m, (i+1)·n/m)`, and each source texel weighs its overlap
+/// with it (two halves when `n` is even; a partly covered third texel when `n` is odd).
+fn box_weights(n: usize, m: usize) -> Vec<Vec<(usize, f32)>> {
+    (0..m)
+        .map(|i| {
+            let (a, b) = ((i * n) as f64 / m as f64, ((i + 1) * n) as f64 / m as f64);
+            let (j0, j1) = (a.floor() as usize, (b.ceil() as usize).min(n));
+            (j0..j1)
+                .filter_map(|j| {
+                    let o = (b.min(j as f64 + 1.0) - a.max(j as f64)) / (b - a);
+                    (o > 0.0).then_some((j, o as f32))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Levels 1.. of `t`'s mip chain down to 1×1: each level is `max(1, ⌊n/2⌋)` per axis, a box
+/// filter of the level above averaged in linear colour (decoded from sRGB; alpha as stored),
+/// then re-encoded. Each level is filtered from the previous one's unrounded values.
+pub(crate) fn build_mip_chain(t: &Texture) -> Vec<MipLevel> {
     let lut = srgb_to_linear_table();
+    let (mut w, mut h) = (t.width as usize, t.height as usize);
+    if t.texels.len() != w * h {
+        return Vec::new();
+    }
+    let mut cur: Vec<[f32; 4]> = t
+        .texels
+        .iter()
+        .map(|p| {
+            [
+                lut[p[0] as usize],
+                lut[p[1] as usize],
+                lut[p[2] as usize],
+                p[3] as f32 / 255.0,
+            ]
+        })
+        .collect();
+    let mut levels = Vec::new();
+    while w > 1 || h > 1 {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let (wx, wy) = (box_weights(w, nw), box_weights(h, nh));
+        // Horizontal pass, then vertical.
+        let mut rows = vec![[0.0f32; 4]; nw * h];
+        for y in 0..h {
+            for (x, ws) in wx.iter().enumerate() {
+                let mut acc = [0.0f32; 4];
+                for &(j, wt) in ws {
+                    let p = cur[y * w + j];
+                    for k in 0..4 {
+                        acc[k] += p[k] * wt;
+                    }
+                }
+                rows[y * nw + x] = acc;
+            }
+        }
+        let mut next = vec![[0.0f32; 4]; nw * nh];
+        for (y, ws) in wy.iter().enumerate() {
+            for x in 0..nw {
+                let mut acc = [0.0f32; 4];
+                for &(j, wt) in ws {
+                    let p = rows[j * nw + x];
+                    for k in 0..4 {
+                        acc[k] += p[k] * wt;
+                    }
+                }
+                next[y * nw + x] = acc;
+            }
+        }
+        levels.push(MipLevel {
+            width: nw as u32,
+            height: nh as u32,
+            texels: next
+                .iter()
+                .map(|p| {
+                    [
+                        encode_srgb_exact(p[0]),
+                        encode_srgb_exact(p[1]),
+                        encode_srgb_exact(p[2]),
+                        (p[3].clamp(0.0, 1.0) * 255.0).round() as u8,
+                    ]
+                })
+                .collect(),
+        });
+        (cur, w, h) = (next, nw, nh);
+    }
+    levels
+}
+
+/// Wraps a texel coordinate into `0..n` (it is at most one period outside).
+#[inline(always)]
+fn wrap(i: i64, n: i64) -> usize {
+    if i < 0 {
+        i + n
+    } else if i >= n {
+        i - n
+    } else {
+        i
+    }
+    .clamp(0, n - 1) as usize
+}
+
+/// Decodes one texel: colour from sRGB, alpha / 255.
+#[inline(always)]
+fn decode(lut: &[f32; 256], p: [u8; 4]) -> Vec4 {
+    Vec4::new(
+        lut[p[0] as usize],
+        lut[p[1] as usize],
+        lut[p[2] as usize],
+        p[3] as f32 / 255.0,
+    )
+}
+
+/// The bilinear lookup of [`sample_bilinear`] on any RGBA8 image of `width × height` texels.
+#[inline]
+fn bilinear(width: u32, height: u32, texels: &[[u8; 4]], uv: Vec2) -> Vec4 {
     let uv = if uv.is_finite() { uv } else { Vec2::ZERO };
-    let (w, h) = (t.width as i64, t.height as i64);
+    let (w, h) = (width as i64, height as i64);
     // Texel centres at half-integers. `x - floor(x)` keeps huge coordinates in range (it may
     // round up to exactly 1, which the wrap below absorbs).
     let fu = uv.x - uv.x.floor();
     let fv = uv.y - uv.y.floor();
-    let x = fu * t.width as f32 - 0.5;
-    let y = (1.0 - fv) * t.height as f32 - 0.5;
+    let x = fu * width as f32 - 0.5;
+    let y = (1.0 - fv) * height as f32 - 0.5;
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
-    let wrap = |i: i64, n: i64| {
-        if i < 0 {
-            i + n
-        } else if i >= n {
-            i - n
-        } else {
-            i
-        }
-        .clamp(0, n - 1) as usize
-    };
     let (xi, yi) = (x0 as i64, y0 as i64);
     let (xa, xb) = (wrap(xi, w), wrap(xi + 1, w));
     let (ya, yb) = (wrap(yi, h), wrap(yi + 1, h));
-    let wu = t.width as usize;
-    let fetch = |x: usize, y: usize| {
-        let p = t.texels[y * wu + x];
-        Vec4::new(
-            lut[p[0] as usize],
-            lut[p[1] as usize],
-            lut[p[2] as usize],
-            p[3] as f32 / 255.0,
-        )
-    };
+    let wu = width as usize;
+    let lut = srgb_to_linear_table();
+    let fetch = |x: usize, y: usize| decode(lut, texels[y * wu + x]);
     let top = fetch(xa, ya).lerp(fetch(xb, ya), fx);
     let bottom = fetch(xa, yb).lerp(fetch(xb, yb), fx);
     top.lerp(bottom, fy)
+}
+
+/// Bilinear sample with wrap-around addressing at OBJ texture coordinates (`v = 0` is the
+/// image's bottom row). Colour comes back linear (decoded from sRGB); alpha as stored / 255.
+pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
+    bilinear(t.width, t.height, &t.texels, uv)
+}
+
+/// Nearest-texel sample with wrap-around addressing (texel `i` covers `u·width ∈ [i, i+1)`;
+/// `v = 0` is the image's bottom row). Returns the texel's own value, decoded like
+/// [`sample_bilinear`]'s.
+pub fn sample_nearest(t: &Texture, uv: Vec2) -> Vec4 {
+    let uv = if uv.is_finite() { uv } else { Vec2::ZERO };
+    let (w, h) = (t.width as i64, t.height as i64);
+    let fu = uv.x - uv.x.floor();
+    let fv = uv.y - uv.y.floor();
+    let x = wrap((fu * t.width as f32).floor() as i64, w);
+    let y = wrap(((1.0 - fv) * t.height as f32).floor() as i64, h);
+    decode(srgb_to_linear_table(), t.texels[y * t.width as usize + x])
+}
+
+/// Bilinear sample of mip level `l` (0 = the texture itself).
+#[inline]
+fn level_sample(t: &Texture, levels: &[MipLevel], l: usize, uv: Vec2) -> Vec4 {
+    match l.checked_sub(1).and_then(|i| levels.get(i)) {
+        Some(m) => bilinear(m.width, m.height, &m.texels, uv),
+        None => sample_bilinear(t, uv),
+    }
+}
+
+/// Trilinear mip-mapped sample at level of detail `lod` (log2 of the pixel's footprint in
+/// texels of the full-size image, e.g. from `TriData::lod`): clamped to
+/// `[0, levels − 1]`, then the bilinear samples of levels `⌊lod⌋` and `⌊lod⌋ + 1` blended
+/// by its fraction. `lod ≤ 0` (magnification) or NaN is exactly [`sample_bilinear`]. The first
+/// call on a texture builds its mip chain ([`Texture::mip_levels`]).
+pub fn sample_mip(t: &Texture, uv: Vec2, lod: f32) -> Vec4 {
+    // `!(lod > 0)` also catches NaN.
+    if !(lod > 0.0) {
+        return sample_bilinear(t, uv);
+    }
+    let levels = t.mip_levels();
+    let lod = lod.min(levels.len() as f32);
+    let l0 = lod.floor();
+    let f = lod - l0;
+    let l0 = l0 as usize;
+    let a = level_sample(t, levels, l0, uv);
+    if f > 0.0 && l0 < levels.len() {
+        a.lerp(level_sample(t, levels, l0 + 1, uv), f)
+    } else {
+        a
+    }
 }
 
 #[cfg(test)]
@@ -203,5 +432,132 @@ mod tests {
         assert!((sample_bilinear(&t, Vec2::new(0.0, 0.5)).w - 0.5).abs() < 1e-6);
         assert!((sample_bilinear(&t, Vec2::new(3.25, -7.5)).x).abs() < 1e-6);
         assert!(sample_bilinear(&t, Vec2::new(f32::NAN, 1e30)).is_finite());
+    }
+
+    fn lin(b: u8) -> f32 {
+        srgb_to_linear_table()[b as usize]
+    }
+
+    #[test]
+    fn filter_names_round_trip() {
+        for f in Filter::ALL {
+            assert_eq!(Filter::parse(f.name()), Some(f));
+        }
+        assert_eq!(Filter::parse("trilinear"), None);
+        assert_eq!(Filter::parse("Mip"), None);
+        assert_eq!(Filter::default(), Filter::Bilinear);
+    }
+
+    #[test]
+    fn nearest_hits_texel_values_exactly() {
+        // 3×2, each texel distinct; row 0 is the top (v near 1).
+        let px: Vec<[u8; 4]> = (0..6u8)
+            .map(|i| [i * 40, 255 - i * 40, i, 10 + i])
+            .collect();
+        let t = Texture::new(3, 2, px.clone(), "t").unwrap();
+        for y in 0..2 {
+            for x in 0..3 {
+                let want = decode(srgb_to_linear_table(), px[y * 3 + x]);
+                // Anywhere inside the texel's square, and one period away.
+                for (ox, oy) in [(0.5, 0.5), (0.01, 0.99), (0.99, 0.01)] {
+                    let u = (x as f32 + ox) / 3.0;
+                    let v = 1.0 - (y as f32 + oy) / 2.0;
+                    assert_eq!(
+                        sample_nearest(&t, Vec2::new(u, v)),
+                        want,
+                        "{x},{y} {ox},{oy}"
+                    );
+                    assert_eq!(sample_nearest(&t, Vec2::new(u - 2.0, v + 1.0)), want);
+                }
+            }
+        }
+        // The exact alpha and colour bytes, not a blend of neighbours.
+        let c = sample_nearest(&t, Vec2::new(0.5, 0.75));
+        assert_eq!(c.w, 11.0 / 255.0);
+        assert_eq!(c.x, lin(40));
+        assert!(sample_nearest(&t, Vec2::new(f32::NAN, f32::INFINITY)).is_finite());
+    }
+
+    #[test]
+    fn mip_level_one_of_a_checker_is_the_linear_average() {
+        let (a, b) = ([255, 0, 20, 255], [0, 255, 230, 0]);
+        let t = Texture::new(2, 2, vec![a, b, b, a], "c").unwrap();
+        let levels = t.mip_levels();
+        assert_eq!(levels.len(), 1);
+        let l1 = &levels[0];
+        assert_eq!((l1.width, l1.height), (1, 1));
+        let got = decode(srgb_to_linear_table(), l1.texels[0]);
+        for k in 0..3 {
+            let want = (lin(a[k]) + lin(b[k])) / 2.0;
+            // Within the re-encoding's rounding (half an sRGB step near 0.5 is < 0.003).
+            assert!(
+                (got[k] - want).abs() < 0.004,
+                "channel {k}: {} vs {want}",
+                got[k]
+            );
+        }
+        // Averaging the sRGB bytes instead would give byte 128 for black/white (linear 0.216).
+        assert_eq!(l1.texels[0][0], encode_srgb_exact(0.5));
+        assert_ne!(l1.texels[0][0], 128);
+        assert_eq!(l1.texels[0][3], 128);
+        // Sampling the top level anywhere gives that average.
+        let s = sample_mip(&t, Vec2::new(0.3, 0.9), 5.0);
+        assert_eq!(s, got);
+    }
+
+    #[test]
+    fn mip_chain_handles_odd_and_non_square_sizes() {
+        let t = Texture::new(5, 3, vec![[200, 100, 50, 77]; 15], "odd").unwrap();
+        let dims: Vec<(u32, u32)> = t.mip_levels().iter().map(|l| (l.width, l.height)).collect();
+        assert_eq!(dims, vec![(2, 1), (1, 1)]);
+        // The box weights sum to 1: a constant image stays constant.
+        for l in t.mip_levels() {
+            assert!(l.texels.iter().all(|&p| p == [200, 100, 50, 77]), "{l:?}");
+        }
+        // 5 texels → 2: each covers 2.5, the middle texel is shared half/half.
+        let row: Vec<[u8; 4]> = [0u8, 0, 255, 255, 255]
+            .iter()
+            .map(|&v| [v, v, v, 255])
+            .collect();
+        let t = Texture::new(5, 1, row, "row").unwrap();
+        let l1 = &t.mip_levels()[0];
+        let v: Vec<f32> = l1.texels.iter().map(|&p| lin(p[0])).collect();
+        assert!((v[0] - 0.2).abs() < 0.004 && v[1] == 1.0, "{v:?}");
+        assert!(Texture::new(1, 1, vec![[1; 4]], "one")
+            .unwrap()
+            .mip_levels()
+            .is_empty());
+        let big = crate::demo::checker(64, 8, [230, 230, 230], [20, 20, 20]);
+        assert_eq!(big.mip_levels().len(), 6);
+        assert_eq!(big.mip_levels()[5].texels.len(), 1);
+    }
+
+    #[test]
+    fn mip_sampling_blends_levels_and_is_bilinear_when_magnified() {
+        let t = crate::demo::checker(16, 4, [255, 255, 255], [0, 0, 0]);
+        for uv in [
+            Vec2::new(0.1, 0.2),
+            Vec2::new(0.77, 0.4),
+            Vec2::new(-3.3, 9.1),
+        ] {
+            let bl = sample_bilinear(&t, uv);
+            assert_eq!(sample_mip(&t, uv, 0.0), bl);
+            assert_eq!(sample_mip(&t, uv, -2.5), bl);
+            assert_eq!(sample_mip(&t, uv, f32::NAN), bl);
+            // Past the last level: the 1×1 average; infinite LOD too.
+            let top = sample_mip(&t, uv, 4.0);
+            assert_eq!(sample_mip(&t, uv, 40.0), top);
+            assert_eq!(sample_mip(&t, uv, f32::INFINITY), top);
+            assert!((top.x - 0.5).abs() < 0.004);
+            // Fractional LOD: the linear blend of the two levels around it.
+            let (l1, l2) = (sample_mip(&t, uv, 1.0), sample_mip(&t, uv, 2.0));
+            let mid = sample_mip(&t, uv, 1.25);
+            assert!((mid - l1.lerp(l2, 0.25)).abs().max_element() < 1e-6);
+        }
+        // Level 1 of 16×16 with 4-texel cells is 8×8 with 2-texel cells: still a checker.
+        let l1 = &t.mip_levels()[0];
+        assert_eq!((l1.width, l1.height), (8, 8));
+        assert_eq!(l1.texels[0][0], 255);
+        assert_eq!(l1.texels[2][0], 0);
     }
 }

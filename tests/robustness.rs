@@ -99,12 +99,10 @@ fn inconsistent_scenes_are_errors_not_panics() {
     s.materials[0].diffuse_map = Some(3);
     assert!(r.render(&s, &cam(), &mut fb).is_err(), "missing texture");
     let mut s = tri();
-    s.textures.push(tegula::Texture {
-        width: 4,
-        height: 4,
-        texels: vec![[0; 4]; 3],
-        name: "bad".into(),
-    });
+    // `Texture::new` would refuse it; the public fields can still be edited afterwards.
+    let mut bad = tegula::Texture::new(4, 4, vec![[0; 4]; 16], "bad").unwrap();
+    bad.texels.truncate(3);
+    s.textures.push(bad);
     assert!(r.render(&s, &cam(), &mut fb).is_err(), "texel count");
     // Out-of-range vertex indices are dropped per triangle (counted), not an error.
     let mut s = tri();
