@@ -18,7 +18,7 @@ use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Normals, Scene};
 use crate::setup::TriAttr;
 use crate::shade::Sample;
-use crate::texture::sample_bilinear;
+use crate::texture::{sample_bilinear, sample_mip, sample_nearest, Filter};
 use glam::{Vec2, Vec3};
 use wide::CmpEq;
 
@@ -31,6 +31,9 @@ pub struct GBufferLayout {
     pub material: bool,
     /// Per-pixel view depth (for positions: point lights, specular).
     pub view_depth: bool,
+    /// How the albedo channel samples diffuse textures (the frame's
+    /// [`crate::RenderOptions::filter`]).
+    pub filter: Filter,
 }
 
 impl GBufferLayout {
@@ -46,6 +49,7 @@ impl GBufferLayout {
             albedo: textured,
             material: !scene.triangle_materials.is_empty() && scene.materials.len() > 1,
             view_depth: !scene.lights.points.is_empty() || specular,
+            filter: Filter::Bilinear,
         }
     }
 
@@ -55,6 +59,7 @@ impl GBufferLayout {
             albedo: true,
             material: true,
             view_depth: true,
+            filter: Filter::Bilinear,
         }
     }
 
@@ -93,6 +98,7 @@ impl GBuffer {
                 albedo: false,
                 material: false,
                 view_depth: false,
+                filter: Filter::Bilinear,
             },
             normal: [Vec::new(), Vec::new(), Vec::new()],
             albedo: [Vec::new(), Vec::new(), Vec::new()],
@@ -203,8 +209,7 @@ impl GBuffer {
                     if let Some(c) = &cached {
                         self.store(i, c);
                     } else if let Some((a, d)) = &attr {
-                        let (b, w) = a.weights(rect.x0 + x as i32, rect.y0 + y as i32);
-                        self.store(i, &d.sample(b, w));
+                        self.store(i, &d.sample_px(a, rect.x0 + x as i32, rect.y0 + y as i32));
                     }
                 }
             }
@@ -250,8 +255,16 @@ impl GBuffer {
         }
         if layout.albedo {
             let (b0, b1, b2) = (b0.to_array(), b1.to_array(), b2.to_array());
+            // The LOD (mip-mapped texture only) is the scalar `TriData::lod`, as the forward
+            // path computes it; the branch is per triangle.
+            let mip = d.needs_lod();
             for l in 0..8 {
-                let al = d.albedo(Vec3::new(b0[l], b1[l], b2[l]));
+                let b = Vec3::new(b0[l], b1[l], b2[l]);
+                let al = if mip {
+                    d.albedo_lod(b, d.lod(a, px0 + l as i32, py))
+                } else {
+                    d.albedo(b)
+                };
                 self.albedo[0][i + l] = al.x;
                 self.albedo[1][i + l] = al.y;
                 self.albedo[2][i + l] = al.z;
@@ -303,6 +316,11 @@ impl GBuffer {
 
     /// Writes pixel `i` from the source triangle `src`, the perspective-correct weights `b` of
     /// its corners and the view depth `w`. Call [`GBuffer::prepare`] first.
+    ///
+    /// This is the ray caster's path: it has no screen-space planes, so a mip-mapped texture is
+    /// sampled at LOD 0 (level 0, i.e. bilinear). The ray caster is the supersampled reference:
+    /// it point-samples the texture per ray, and with many rays per pixel that average is the
+    /// ground truth for minification.
     #[inline]
     pub fn write(&mut self, i: usize, scene: &Scene, src: usize, b: Vec3, w: f32) {
         let s = sample_at(scene, self.layout, src, b, w);
@@ -317,6 +335,11 @@ pub struct TriData<'a> {
     normals: [Vec3; 3],
     smooth: bool,
     uv: Option<([Vec2; 3], &'a crate::scene::Texture)>,
+    /// The layout's texture filter.
+    filter: Filter,
+    /// Texel-space uv edges `(tc1 − tc0, tc2 − tc0) · (width, height)`, for [`TriData::lod`]:
+    /// `Some` only for a textured triangle under [`Filter::Mip`].
+    lod_edges: Option<[Vec2; 2]>,
     diffuse: Vec3,
     material: u32,
 }
@@ -338,10 +361,19 @@ impl<'a> TriData<'a> {
             }
             _ => None,
         };
+        let lod_edges = match (layout.filter, &uv) {
+            (Filter::Mip, Some((tc, tex))) => {
+                let size = Vec2::new(tex.width as f32, tex.height as f32);
+                Some([(tc[1] - tc[0]) * size, (tc[2] - tc[0]) * size])
+            }
+            _ => None,
+        };
         TriData {
             normals,
             smooth,
             uv,
+            filter: layout.filter,
+            lod_edges,
             diffuse: mat.diffuse,
             material: if layout.material { m } else { 0 },
         }
@@ -353,6 +385,12 @@ impl<'a> TriData<'a> {
     /// twin).
     #[inline]
     pub fn sample(&self, b: Vec3, w: f32) -> Sample {
+        self.sample_lod(b, w, 0.0)
+    }
+
+    /// [`TriData::sample`] with the albedo at level of detail `lod` ([`TriData::albedo_lod`]).
+    #[inline]
+    pub fn sample_lod(&self, b: Vec3, w: f32, lod: f32) -> Sample {
         let n = self.normals;
         let normal = if self.smooth {
             (n[0] * b.x + n[1] * b.y + n[2] * b.z).normalize_or_zero()
@@ -361,19 +399,72 @@ impl<'a> TriData<'a> {
         };
         Sample {
             normal,
-            albedo: self.albedo(b),
+            albedo: self.albedo_lod(b, lod),
             material: self.material,
             view_depth: w,
         }
     }
 
-    /// The albedo at weights `b`: `Kd`, times the diffuse texture where there is one.
+    /// [`TriData::sample`] at pixel `(px, py)` of the triangle's set-up `a`: the weights of
+    /// [`TriAttr::weights`] and, for a mip-mapped texture, the LOD of [`TriData::lod`]. The
+    /// rasterizer's per-pixel g-buffer fill and the forward path both sample through this (the
+    /// 8-wide `GBuffer::write8` computes the same values), so their images agree to the bit.
+    #[inline]
+    pub fn sample_px(&self, a: &TriAttr, px: i32, py: i32) -> Sample {
+        let (b, w) = a.weights(px, py);
+        self.sample_lod(b, w, self.lod(a, px, py))
+    }
+
+    /// True when the albedo depends on a level of detail ([`TriData::lod`]): a textured
+    /// triangle under [`Filter::Mip`].
+    #[inline]
+    pub fn needs_lod(&self) -> bool {
+        self.lod_edges.is_some()
+    }
+
+    /// The texture's level of detail at pixel `(px, py)` of set-up `a`: `log2` of the longer of
+    /// the screen-space derivatives `∂(u,v)/∂x`, `∂(u,v)/∂y` in texels of the full-size image
+    /// (the isotropic GL/D3D rule). The derivatives are exact: uv is `(Σ tcᵢ·βᵢ/w) / (1/w)`, a
+    /// quotient of planes, so `∂uv = (∂N − uv′·∂q) / q` with `q = 1/w`, `N = Σ eᵢ·βᵢ/w`. 0 when
+    /// the triangle needs no LOD ([`TriData::needs_lod`]); may be negative (magnified) or
+    /// non-finite (degenerate projection), which [`sample_mip`] treats as level 0 or the last
+    /// level.
+    #[inline]
+    pub fn lod(&self, a: &TriAttr, px: i32, py: i32) -> f32 {
+        let Some([e1, e2]) = self.lod_edges else {
+            return 0.0;
+        };
+        let fx = px as f32 - a.x_ref;
+        let fy = py as f32 - a.y_ref;
+        let q = a.w.eval(fx, fy);
+        let (p1, p2) = (a.b1.eval(fx, fy), a.b2.eval(fx, fy));
+        // uv − tc0 in texels, and its derivatives.
+        let rq = 1.0 / q;
+        let uv = (e1 * p1 + e2 * p2) * rq;
+        let ddx = (e1 * a.b1.dx + e2 * a.b2.dx - uv * a.w.dx) * rq;
+        let ddy = (e1 * a.b1.dy + e2 * a.b2.dy - uv * a.w.dy) * rq;
+        0.5 * ddx.length_squared().max(ddy.length_squared()).log2()
+    }
+
+    /// The albedo at weights `b`: `Kd`, times the diffuse texture where there is one, looked
+    /// up with the layout's filter at LOD 0 (so [`Filter::Mip`] gives level 0 here).
     #[inline]
     pub fn albedo(&self, b: Vec3) -> Vec3 {
+        self.albedo_lod(b, 0.0)
+    }
+
+    /// [`TriData::albedo`] at level of detail `lod` (used by [`Filter::Mip`] only; see
+    /// [`TriData::lod`]).
+    #[inline]
+    pub fn albedo_lod(&self, b: Vec3, lod: f32) -> Vec3 {
         let mut albedo = self.diffuse;
         if let Some((tc, tex)) = &self.uv {
             let uv: Vec2 = tc[0] * b.x + tc[1] * b.y + tc[2] * b.z;
-            let texel = sample_bilinear(tex, uv);
+            let texel = match self.filter {
+                Filter::Bilinear => sample_bilinear(tex, uv),
+                Filter::Nearest => sample_nearest(tex, uv),
+                Filter::Mip => sample_mip(tex, uv, lod),
+            };
             albedo *= Vec3::new(texel.x, texel.y, texel.z);
         }
         albedo
@@ -384,4 +475,164 @@ impl<'a> TriData<'a> {
 #[inline]
 pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
     TriData::new(scene, layout, src).sample(b, w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Lights, Material, SceneBuilder};
+    use crate::setup::Plane;
+
+    /// One textured triangle (texture `size`², uv corners `tc`).
+    fn scene(size: u32, tc: [Vec2; 3]) -> Scene {
+        let mut b = SceneBuilder::new();
+        let t = b.texture(crate::demo::checker(size, 4, [255; 3], [0; 3]));
+        let m = b.material(Material {
+            diffuse_map: Some(t),
+            ..Material::default()
+        });
+        let v = [0, 1, 2]
+            .map(|k| b.vertex(Vec3::new(k as f32, (k * k) as f32, 0.0), None, Some(tc[k])));
+        b.triangle(v, m);
+        b.build(Lights::scene_spec()).unwrap()
+    }
+
+    fn attr(w: Plane, b1: Plane, b2: Plane) -> TriAttr {
+        TriAttr {
+            src: 0,
+            w,
+            b1,
+            b2,
+            x_ref: 3.5,
+            y_ref: -2.0,
+            depth_key: 1.0,
+        }
+    }
+
+    fn layout(filter: Filter) -> GBufferLayout {
+        GBufferLayout {
+            filter,
+            ..GBufferLayout::full()
+        }
+    }
+
+    #[test]
+    fn lod_of_an_affine_mapping_is_log2_of_the_texel_step() {
+        let tc = [Vec2::ZERO, Vec2::X, Vec2::Y];
+        let s = scene(64, tc);
+        let d = TriData::new(&s, layout(Filter::Mip), 0);
+        assert!(d.needs_lod());
+        // 1/w constant: β1 grows 1/16 per pixel in x, β2 1/32 per pixel in y → 4 and 2 texels.
+        let one = Plane {
+            c: 1.0,
+            dx: 0.0,
+            dy: 0.0,
+        };
+        let a = attr(
+            one,
+            Plane {
+                c: 0.1,
+                dx: 1.0 / 16.0,
+                dy: 0.0,
+            },
+            Plane {
+                c: 0.2,
+                dx: 0.0,
+                dy: 1.0 / 32.0,
+            },
+        );
+        for (px, py) in [(0, 0), (5, 9), (-3, 2)] {
+            assert!((d.lod(&a, px, py) - 2.0).abs() < 1e-5);
+        }
+        // Other filters need no LOD and report 0.
+        for f in [Filter::Bilinear, Filter::Nearest] {
+            let d = TriData::new(&s, layout(f), 0);
+            assert!(!d.needs_lod());
+            assert_eq!(d.lod(&a, 1, 1), 0.0);
+        }
+    }
+
+    #[test]
+    fn lod_under_perspective_matches_numerical_derivatives() {
+        let tc = [
+            Vec2::new(0.1, 0.3),
+            Vec2::new(2.5, -0.4),
+            Vec2::new(-1.0, 3.0),
+        ];
+        let s = scene(32, tc);
+        let d = TriData::new(&s, layout(Filter::Mip), 0);
+        let a = attr(
+            Plane {
+                c: 0.5,
+                dx: 0.004,
+                dy: -0.006,
+            },
+            Plane {
+                c: 0.1,
+                dx: 0.01,
+                dy: 0.003,
+            },
+            Plane {
+                c: 0.2,
+                dx: -0.002,
+                dy: 0.008,
+            },
+        );
+        let uv = |fx: f64, fy: f64| {
+            let e = |p: &Plane| p.c as f64 + p.dx as f64 * fx + p.dy as f64 * fy;
+            let q = e(&a.w);
+            let (b1, b2) = (e(&a.b1) / q, e(&a.b2) / q);
+            let b0 = 1.0 - b1 - b2;
+            let u = tc[0].x as f64 * b0 + tc[1].x as f64 * b1 + tc[2].x as f64 * b2;
+            let v = tc[0].y as f64 * b0 + tc[1].y as f64 * b1 + tc[2].y as f64 * b2;
+            (u * 32.0, v * 32.0)
+        };
+        for (px, py) in [(0, 0), (10, 4), (-20, 15), (30, -10)] {
+            let (fx, fy) = (px as f64 - 3.5, py as f64 + 2.0);
+            let h = 1e-4;
+            let len = |a: (f64, f64), b: (f64, f64)| {
+                ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt() / (2.0 * h)
+            };
+            let lx = len(uv(fx + h, fy), uv(fx - h, fy));
+            let ly = len(uv(fx, fy + h), uv(fx, fy - h));
+            let want = lx.max(ly).log2();
+            let got = d.lod(&a, px, py) as f64;
+            assert!((got - want).abs() < 1e-3, "({px}, {py}): {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn sample_px_is_sample_at_the_pixels_weights_and_lod() {
+        let tc = [Vec2::ZERO, Vec2::new(8.0, 0.0), Vec2::new(0.0, 8.0)];
+        let s = scene(64, tc);
+        let a = attr(
+            Plane {
+                c: 0.5,
+                dx: 0.004,
+                dy: -0.006,
+            },
+            Plane {
+                c: 0.1,
+                dx: 0.01,
+                dy: 0.003,
+            },
+            Plane {
+                c: 0.2,
+                dx: -0.002,
+                dy: 0.008,
+            },
+        );
+        for f in Filter::ALL {
+            let d = TriData::new(&s, layout(f), 0);
+            for (px, py) in [(0, 0), (7, 3), (-9, 12)] {
+                let (b, w) = a.weights(px, py);
+                let key = |s: Sample| (s.normal, s.albedo, s.material, s.view_depth);
+                let got = key(d.sample_px(&a, px, py));
+                assert_eq!(got, key(d.sample_lod(b, w, d.lod(&a, px, py))));
+                if f != Filter::Mip {
+                    assert_eq!(got, key(d.sample(b, w)));
+                }
+            }
+        }
+    }
 }

@@ -52,6 +52,8 @@ pub struct RenderOptions {
     /// Cull point lights per tile (screen rectangle, depth range). Off, every pixel loops over
     /// every light: the reference that shows culling never drops a light that reaches a pixel.
     pub cull_lights: bool,
+    /// How diffuse textures are filtered (bilinear by default; `Mip` for minified surfaces).
+    pub filter: crate::texture::Filter,
 }
 
 /// How opaque surfaces are shaded (transparent ones are always shaded forward, after them).
@@ -77,6 +79,7 @@ impl Default for RenderOptions {
             shading: Shading::Deferred,
             cluster_lights: true,
             cull_lights: true,
+            filter: crate::texture::Filter::Bilinear,
         }
     }
 }
@@ -276,7 +279,8 @@ impl Renderer {
         mut target: Target<'_>,
     ) -> Result<FrameStats> {
         let (w, h) = (target.width, target.height);
-        let layout = GBufferLayout::for_scene(scene);
+        let mut layout = GBufferLayout::for_scene(scene);
+        layout.filter = self.opts.filter;
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
@@ -851,8 +855,8 @@ fn shade_fragment(
     y: usize,
 ) -> [f32; 4] {
     let (px, py) = (rect.x0 + x as i32, rect.y0 + y as i32);
-    let (b, w) = attr.weights(px, py);
-    let s = data.sample(b, w);
+    let s = data.sample_px(attr, px, py);
+    let w = s.view_depth;
     let list = if c.layout.view_depth {
         lights.for_depth(w)
     } else {
