@@ -384,6 +384,11 @@ impl Ray {
 }
 
 /// False when the hit lands on a cut-out texel (alpha below 0.5) of a `map_d` material.
+///
+/// Always bilinear, whatever [`crate::texture::Filter`] the frame uses (as the rasterizer's
+/// alpha test is): the cut-out decision is a coverage test, not a colour, so it must stay the
+/// same edge in every renderer and filter; a mip-mapped alpha would thin or thicken cut-outs
+/// with distance.
 fn alpha_keeps(scene: &Scene, h: &Hit) -> bool {
     let m = &scene.materials[scene.material_of(h.src as usize) as usize];
     let (Some(tex), Some(tc)) = (m.alpha_map, scene.texcoords.as_ref()) else {

@@ -97,6 +97,10 @@ pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -
 }
 
 /// How colour textures are looked up (the render option [`crate::RenderOptions::filter`]).
+///
+/// It applies to diffuse (`map_Kd`) textures only. The `map_d` cut-out alpha test stays
+/// bilinear under every filter: it decides coverage, not colour, and must cut the same edge in
+/// every renderer at every distance.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Filter {
     /// The texel whose square contains the coordinate ([`sample_nearest`]).
@@ -107,6 +111,9 @@ pub enum Filter {
     Bilinear,
     /// Trilinear mip-mapping ([`sample_mip`]): bilinear in the two mip levels around the
     /// pixel's level of detail, blended linearly. Only minification differs from `Bilinear`.
+    /// The ray caster has no screen-space derivatives and samples level 0 (it is the
+    /// supersampled reference: many point-sampled rays per pixel are the ground truth for
+    /// minification).
     Mip,
 }
 
