@@ -257,17 +257,20 @@ impl GBuffer {
             let (b0, b1, b2) = (b0.to_array(), b1.to_array(), b2.to_array());
             // The LOD (mip-mapped texture only) is the scalar `TriData::lod`, as the forward
             // path computes it; the branch is per triangle.
-            let mip = d.needs_lod();
-            for l in 0..8 {
-                let b = Vec3::new(b0[l], b1[l], b2[l]);
-                let al = if mip {
-                    d.albedo_lod(b, d.lod(a, px0 + l as i32, py))
-                } else {
-                    d.albedo(b)
-                };
+            let mut put = |l: usize, al: Vec3| {
                 self.albedo[0][i + l] = al.x;
                 self.albedo[1][i + l] = al.y;
                 self.albedo[2][i + l] = al.z;
+            };
+            if d.needs_lod() {
+                for l in 0..8 {
+                    let b = Vec3::new(b0[l], b1[l], b2[l]);
+                    put(l, d.albedo_lod(b, d.lod(a, px0 + l as i32, py)));
+                }
+            } else {
+                for l in 0..8 {
+                    put(l, d.albedo(Vec3::new(b0[l], b1[l], b2[l])));
+                }
             }
         }
     }
@@ -460,14 +463,26 @@ impl<'a> TriData<'a> {
         let mut albedo = self.diffuse;
         if let Some((tc, tex)) = &self.uv {
             let uv: Vec2 = tc[0] * b.x + tc[1] * b.y + tc[2] * b.z;
-            let texel = match self.filter {
-                Filter::Bilinear => sample_bilinear(tex, uv),
-                Filter::Nearest => sample_nearest(tex, uv),
-                Filter::Mip => sample_mip(tex, uv, lod),
+            // The default filter inline (the code the renderer had before filters), the others
+            // out of line, so the bilinear path pays one predictable compare.
+            let texel = if self.filter == Filter::Bilinear {
+                sample_bilinear(tex, uv)
+            } else {
+                sample_filtered(self.filter, tex, uv, lod)
             };
             albedo *= Vec3::new(texel.x, texel.y, texel.z);
         }
         albedo
+    }
+}
+
+/// A texture lookup with a filter other than the default bilinear one.
+#[inline(never)]
+fn sample_filtered(filter: Filter, tex: &crate::scene::Texture, uv: Vec2, lod: f32) -> glam::Vec4 {
+    match filter {
+        Filter::Nearest => sample_nearest(tex, uv),
+        Filter::Bilinear => sample_bilinear(tex, uv),
+        Filter::Mip => sample_mip(tex, uv, lod),
     }
 }
 

@@ -299,7 +299,7 @@ fn decode(lut: &[f32; 256], p: [u8; 4]) -> Vec4 {
 }
 
 /// The bilinear lookup of [`sample_bilinear`] on any RGBA8 image of `width × height` texels.
-#[inline]
+#[inline(always)]
 fn bilinear(width: u32, height: u32, texels: &[[u8; 4]], uv: Vec2) -> Vec4 {
     let uv = if uv.is_finite() { uv } else { Vec2::ZERO };
     let (w, h) = (width as i64, height as i64);
@@ -324,6 +324,7 @@ fn bilinear(width: u32, height: u32, texels: &[[u8; 4]], uv: Vec2) -> Vec4 {
 
 /// Bilinear sample with wrap-around addressing at OBJ texture coordinates (`v = 0` is the
 /// image's bottom row). Colour comes back linear (decoded from sRGB); alpha as stored / 255.
+#[inline]
 pub fn sample_bilinear(t: &Texture, uv: Vec2) -> Vec4 {
     bilinear(t.width, t.height, &t.texels, uv)
 }
