@@ -357,8 +357,7 @@ fn level_sample(t: &Texture, levels: &[MipLevel], l: usize, uv: Vec2) -> Vec4 {
 /// by its fraction. `lod ≤ 0` (magnification) or NaN is exactly [`sample_bilinear`]. The first
 /// call on a texture builds its mip chain ([`Texture::mip_levels`]).
 pub fn sample_mip(t: &Texture, uv: Vec2, lod: f32) -> Vec4 {
-    // `!(lod > 0)` also catches NaN.
-    if !(lod > 0.0) {
+    if lod.is_nan() || lod <= 0.0 {
         return sample_bilinear(t, uv);
     }
     let levels = t.mip_levels();
