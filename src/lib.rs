@@ -75,7 +75,7 @@ pub use pipeline::{FrameStats, RenderOptions, Renderer};
 pub use raycast::Bvh;
 pub use scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
 pub use target::{Framebuffer, Target};
-pub use texture::Encoding;
+pub use texture::{Encoding, Filter};
 pub use vertex::DepthFormat;
 
 /// The README's examples, compiled and run as doctests.

@@ -152,6 +152,26 @@ struct Common {
     /// Samples per pixel: 1, or 4 (rotated-grid MSAA, lit per sample).
     #[arg(long, default_value_t = 1, value_parser = parse_samples)]
     samples: u32,
+    /// Texture filtering of diffuse maps.
+    #[arg(long, value_enum, default_value_t = FilterArg::Bilinear)]
+    filter: FilterArg,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FilterArg {
+    Nearest,
+    Bilinear,
+    Mip,
+}
+
+impl FilterArg {
+    fn filter(self) -> tegula::Filter {
+        match self {
+            FilterArg::Nearest => tegula::Filter::Nearest,
+            FilterArg::Bilinear => tegula::Filter::Bilinear,
+            FilterArg::Mip => tegula::Filter::Mip,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -321,6 +341,7 @@ fn options(c: &Common, encoding: Encoding) -> RenderOptions {
         subpixel_bits: c.subpixel_bits,
         depth: c.depth.format(),
         samples: c.samples,
+        filter: c.filter.filter(),
         ..RenderOptions::default()
     }
 }
@@ -738,7 +759,14 @@ fn knob_settings(textured: bool) -> Vec<(String, RenderOptions)> {
     for t in [16, 32, 128] {
         add(&format!("tile {t}"), &|o| o.tile_size = t);
     }
-    let _ = textured;
+    if textured {
+        add("filter nearest", &|o| o.filter = tegula::Filter::Nearest);
+        add("filter mip", &|o| o.filter = tegula::Filter::Mip);
+        add("samples 4 + mip", &|o| {
+            o.samples = 4;
+            o.filter = tegula::Filter::Mip
+        });
+    }
     v
 }
 

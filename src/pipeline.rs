@@ -66,6 +66,8 @@ pub struct RenderOptions {
     /// centre's depth up to rounding); its alpha is
     /// `coverage · 255 + (1 − coverage) · background alpha`.
     pub samples: u32,
+    /// How diffuse textures are filtered (bilinear by default; `Mip` for minified surfaces).
+    pub filter: crate::texture::Filter,
 }
 
 /// D3D's standard 4× pattern (rotated grid), in 1/16 pixel from the pixel centre.
@@ -97,6 +99,7 @@ impl Default for RenderOptions {
             subpixel_bits: limits::SUBPIXEL_BITS,
             depth: DepthFormat::D32f,
             samples: 1,
+            filter: crate::texture::Filter::Bilinear,
         }
     }
 }
@@ -382,7 +385,8 @@ impl Renderer {
         mut target: Target<'_>,
     ) -> Result<FrameStats> {
         let (w, h) = (target.width, target.height);
-        let layout = GBufferLayout::for_scene(scene);
+        let mut layout = GBufferLayout::for_scene(scene);
+        layout.filter = self.opts.filter;
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
@@ -1097,8 +1101,8 @@ fn shade_fragment(
     y: usize,
 ) -> [f32; 4] {
     let (px, py) = (rect.x0 + x as i32, rect.y0 + y as i32);
-    let (b, w) = attr.weights(px, py);
-    let s = data.sample(b, w);
+    let s = data.sample_px(attr, px, py);
+    let w = s.view_depth;
     let list = if c.layout.view_depth {
         lights.for_depth(w)
     } else {
