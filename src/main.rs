@@ -155,6 +155,9 @@ struct Common {
     /// Texture filtering of diffuse maps.
     #[arg(long, value_enum, default_value_t = FilterArg::Bilinear)]
     filter: FilterArg,
+    /// Every g-buffer channel whatever the scene needs (to measure the scene-driven layout).
+    #[arg(long)]
+    full_gbuffer: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -342,6 +345,7 @@ fn options(c: &Common, encoding: Encoding) -> RenderOptions {
         depth: c.depth.format(),
         samples: c.samples,
         filter: c.filter.filter(),
+        full_gbuffer: c.full_gbuffer,
         ..RenderOptions::default()
     }
 }
@@ -577,7 +581,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         "tegula"
     };
     println!(
-        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"transparent_cpu_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"clipped\":{},\"no_samples\":{},\"peak_rss_mb\":{:.1}}}",
+        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"transparent_cpu_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"clipped\":{},\"no_samples\":{},\"gbuffer_bytes_per_px\":{},\"peak_rss_mb\":{:.1}}}",
         fb.width,
         fb.height,
         a.frames,
@@ -593,6 +597,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stats.last().map_or(0, |s| s.front.bin_entries),
         stats.last().map_or(0, |s| s.front.clipped),
         stats.last().map_or(0, |s| s.front.no_samples),
+        stats.last().map_or(0, |s| s.gbuffer_bytes_per_pixel),
         peak_rss_mb(),
     );
     Ok(())

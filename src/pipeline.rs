@@ -68,6 +68,9 @@ pub struct RenderOptions {
     pub samples: u32,
     /// How diffuse textures are filtered (bilinear by default; `Mip` for minified surfaces).
     pub filter: crate::texture::Filter,
+    /// Give the g-buffer every channel whatever the scene needs (off by default): only to
+    /// measure what the scene-driven layout saves. Never changes the image.
+    pub full_gbuffer: bool,
 }
 
 /// D3D's standard 4× pattern (rotated grid), in 1/16 pixel from the pixel centre.
@@ -100,6 +103,7 @@ impl Default for RenderOptions {
             depth: DepthFormat::D32f,
             samples: 1,
             filter: crate::texture::Filter::Bilinear,
+            full_gbuffer: false,
         }
     }
 }
@@ -385,7 +389,11 @@ impl Renderer {
         mut target: Target<'_>,
     ) -> Result<FrameStats> {
         let (w, h) = (target.width, target.height);
-        let mut layout = GBufferLayout::for_scene(scene);
+        let mut layout = if self.opts.full_gbuffer {
+            GBufferLayout::full()
+        } else {
+            GBufferLayout::for_scene(scene)
+        };
         layout.filter = self.opts.filter;
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);

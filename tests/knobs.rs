@@ -464,3 +464,23 @@ fn knob_errors_against_the_reference_move_the_right_way() {
     let size = s.bounds.unwrap().radius() as f64;
     assert!(d.depth_error < 1e-4 * size, "{}", d.depth_error);
 }
+
+#[test]
+fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
+    let s = load_spec(&find_model("spot/cow.obj").unwrap());
+    let c = spec_camera(&s);
+    let mut lean = Renderer::new(base()).unwrap();
+    let mut full = Renderer::new(RenderOptions {
+        full_gbuffer: true,
+        ..base()
+    })
+    .unwrap();
+    let (mut a, mut b) = (
+        Framebuffer::new(200, 120, true).unwrap(),
+        Framebuffer::new(200, 120, true).unwrap(),
+    );
+    let sa = lean.render(&s, &c, &mut a).unwrap();
+    let sb = full.render(&s, &c, &mut b).unwrap();
+    assert!(a.color == b.color && a.depth == b.depth);
+    assert!(sa.gbuffer_bytes_per_pixel < sb.gbuffer_bytes_per_pixel);
+}
