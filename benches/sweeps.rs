@@ -3,7 +3,7 @@
 //! `tests/sweeps.rs` asserts on; the naive float rasterizer is the baseline.
 
 #[path = "../src/chart.rs"]
-#[allow(dead_code)]
+#[allow(dead_code, unused_imports)]
 mod chart;
 #[path = "../tests/support/mod.rs"]
 mod support;
