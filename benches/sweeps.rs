@@ -138,17 +138,7 @@ fn main() {
     println!("walk step | tegula wrong px | tegula non-finite | naive wrong px");
     for k in 0..=24 {
         let s = k as f32 / 24.0;
-        let from = b.center() + glam::Vec3::new(-1.5, 0.1, 0.2) * b.radius();
-        let to = b.center() + glam::Vec3::new(1.5, 0.1, -0.2) * b.radius();
-        let eye = from.lerp(to, s);
-        let c = tegula::Camera {
-            eye,
-            target: eye + (to - from),
-            up: glam::Vec3::Y,
-            fov_y_deg: 70.0,
-            near: 0.05 * b.radius(),
-            far: 10.0 * b.radius(),
-        };
+        let c = walk_camera(&b, s);
         let (x, nf, y) = near_plane_step(&cow, &bvh, &c);
         println!("{s:.3} | {x} | {nf} | {y}");
         t.push((s as f64, floor(100.0 * x as f64 / total)));

@@ -60,18 +60,7 @@ fn walking_through_a_mesh_across_the_near_plane_stays_exact() {
     // From outside, through the body, out the other side: the near plane cuts the mesh on
     // most of the steps.
     for k in 0..=12 {
-        let t = k as f32 / 12.0;
-        let from = b.center() + glam::Vec3::new(-1.5, 0.1, 0.2) * b.radius();
-        let to = b.center() + glam::Vec3::new(1.5, 0.1, -0.2) * b.radius();
-        let eye = from.lerp(to, t);
-        let cam = tegula::Camera {
-            eye,
-            target: eye + (to - from),
-            up: glam::Vec3::Y,
-            fov_y_deg: 70.0,
-            near: 0.05 * b.radius(),
-            far: 10.0 * b.radius(),
-        };
+        let cam = walk_camera(&b, k as f32 / 12.0);
         let (unexplained, nonfinite, naive) = near_plane_step(&s, &bvh, &cam);
         assert_eq!(unexplained, 0, "step {k}");
         assert_eq!(nonfinite, 0, "step {k}");

@@ -285,3 +285,19 @@ pub fn near_plane_step(s: &Scene, bvh: &tegula::Bvh, cam: &Camera) -> (usize, us
     };
     (bad(depth), nonfinite, bad(&nv.depth))
 }
+
+/// Position `t` (0 = outside, 1 = out the other side) of the walk through a model with bounds
+/// `b`: eye moving along the walk, looking along it, near plane at 0.05 of the radius.
+pub fn walk_camera(b: &tegula::scene::Bounds, t: f32) -> Camera {
+    let from = b.center() + Vec3::new(-1.5, 0.1, 0.2) * b.radius();
+    let to = b.center() + Vec3::new(1.5, 0.1, -0.2) * b.radius();
+    let eye = from.lerp(to, t);
+    Camera {
+        eye,
+        target: eye + (to - from),
+        up: Vec3::Y,
+        fov_y_deg: 70.0,
+        near: 0.05 * b.radius(),
+        far: 10.0 * b.radius(),
+    }
+}
