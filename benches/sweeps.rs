@@ -20,6 +20,19 @@ fn write(name: &str, c: Chart) {
     println!("wrote {}", p.display());
 }
 
+/// A sweep chart: log error axis, the given series.
+fn sweep_chart(title: &str, x: &str, y: &str, log_x: bool, series: Vec<Series>) -> Chart {
+    Chart {
+        title: title.into(),
+        x_label: x.into(),
+        y_label: y.into(),
+        log_x,
+        log_y: true,
+        series,
+        vlines: vec![],
+    }
+}
+
 fn line(name: &str, color: &'static str, points: Vec<(f64, f64)>) -> Series {
     Series {
         name: name.into(),
@@ -50,18 +63,16 @@ fn main() {
     }
     write(
         "sweep-distance.svg",
-        Chart {
-            title: "Distance from the origin, camera following (spot, 160x120)".into(),
-            x_label: "distance from the origin (units)".into(),
-            y_label: "pixels that change (%)".into(),
-            log_x: true,
-            log_y: true,
-            series: vec![
+        sweep_chart(
+            "Distance from the origin, camera following (spot, 160x120)",
+            "distance from the origin (units)",
+            "pixels that change (%)",
+            true,
+            vec![
                 line("tegula", "#1f77b4", t),
                 line("naive float", "#d62728", n),
             ],
-            vlines: vec![],
-        },
+        ),
     );
 
     let (mut t, mut n) = (vec![], vec![]);
@@ -75,18 +86,16 @@ fn main() {
     }
     write(
         "sweep-slivers.svg",
-        Chart {
-            title: "Sliver fans: holes and double hits (4 orientations, 160x120)".into(),
-            x_label: "sliver aspect ratio".into(),
-            y_label: "pixel centres hit 0 or 2+ times (%)".into(),
-            log_x: true,
-            log_y: true,
-            series: vec![
+        sweep_chart(
+            "Sliver fans: holes and double hits (4 orientations, 160x120)",
+            "sliver aspect ratio",
+            "pixel centres hit 0 or 2+ times (%)",
+            true,
+            vec![
                 line("tegula", "#1f77b4", t),
                 line("naive float", "#d62728", n),
             ],
-            vlines: vec![],
-        },
+        ),
     );
 
     let formats = [
@@ -121,15 +130,13 @@ fn main() {
     }
     write(
         "sweep-depth.svg",
-        Chart {
-            title: "Surfaces 1e-4 apart at ~100 units: z-fighting by near/far ratio".into(),
-            x_label: "far / near".into(),
-            y_label: "pixels showing the wrong surface (%)".into(),
-            log_x: true,
-            log_y: true,
+        sweep_chart(
+            "Surfaces 1e-4 apart at ~100 units: z-fighting by near/far ratio",
+            "far / near",
+            "pixels showing the wrong surface (%)",
+            true,
             series,
-            vlines: vec![],
-        },
+        ),
     );
 
     let b = cow.bounds.expect("bounds");
@@ -146,17 +153,15 @@ fn main() {
     }
     write(
         "sweep-near-plane.svg",
-        Chart {
-            title: "Camera walking through spot across the near plane (vs ray caster)".into(),
-            x_label: "position along the walk (0 = outside, 1 = through)".into(),
-            y_label: "pixels wrong (%)".into(),
-            log_x: false,
-            log_y: true,
-            series: vec![
+        sweep_chart(
+            "Camera walking through spot across the near plane (vs ray caster)",
+            "position along the walk (0 = outside, 1 = through)",
+            "pixels wrong (%)",
+            false,
+            vec![
                 line("tegula", "#1f77b4", t),
                 line("naive float", "#d62728", n),
             ],
-            vlines: vec![],
-        },
+        ),
     );
 }

@@ -260,6 +260,7 @@ impl ChunkBins {
 }
 
 /// Everything needed to turn a bin entry or a visibility id back into a set-up triangle.
+#[derive(Clone, Copy)]
 pub struct FrameTris<'a> {
     /// The frame's chunks.
     pub chunks: &'a [ChunkBins],
@@ -279,14 +280,7 @@ pub struct FrameTris<'a> {
 impl<'a> FrameTris<'a> {
     /// The same triangles sampled at `shift` from pixel centres.
     pub fn with_shift(&self, shift: [i32; 2]) -> FrameTris<'a> {
-        FrameTris {
-            chunks: self.chunks,
-            scene: self.scene,
-            verts: self.verts,
-            vp: self.vp,
-            cull_back: self.cull_back,
-            shift,
-        }
+        FrameTris { shift, ..*self }
     }
 
     #[inline]

@@ -40,11 +40,7 @@ pub struct Comparison {
 impl Comparison {
     /// One-line JSON.
     pub fn to_json(&self) -> String {
-        let psnr = if self.psnr_db.is_finite() {
-            format!("{:.3}", self.psnr_db)
-        } else {
-            "null".into()
-        };
+        let psnr = json_db(self.psnr_db, 3);
         format!(
             "{{\"pixels\":{},\"covered_a\":{},\"covered_b\":{},\"partial_mismatches\":{},\"unexplained_mismatches\":{},\"both\":{},\"max_depth_error\":{:e},\"mean_depth_error\":{:e},\"max_depth_error_all\":{:e},\"colour_mismatches\":{},\"max_colour_error\":{},\"psnr_db\":{psnr}}}",
             self.pixels,
@@ -59,6 +55,29 @@ impl Comparison {
             self.colour_mismatches,
             self.max_colour_error,
         )
+    }
+}
+
+/// Sum of the squared RGB differences of two pixels, in 8-bit levels.
+fn rgb_squared_error(a: [u8; 4], b: [u8; 4]) -> f64 {
+    (0..3).map(|ch| (a[ch] as f64 - b[ch] as f64).powi(2)).sum()
+}
+
+/// PSNR in dB of a mean squared error in 8-bit levels (infinite when it is 0).
+fn psnr_db(mse: f64) -> f64 {
+    if mse > 0.0 {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// A dB value for JSON: `null` when infinite.
+fn json_db(v: f64, decimals: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$}")
+    } else {
+        "null".into()
     }
 }
 
@@ -97,10 +116,7 @@ pub fn compare(a: &Framebuffer, b: &Framebuffer, partial: Option<&[bool]>) -> Re
         let part = partial.is_some_and(|p| p[i]);
         c.covered.0 += ca as usize;
         c.covered.1 += cb as usize;
-        for ch in 0..3 {
-            let d = a.color[i][ch] as f64 - b.color[i][ch] as f64;
-            sq += d * d;
-        }
+        sq += rgb_squared_error(a.color[i], b.color[i]);
         if ca != cb {
             if part {
                 c.partial_mismatches += 1;
@@ -135,12 +151,7 @@ pub fn compare(a: &Framebuffer, b: &Framebuffer, partial: Option<&[bool]>) -> Re
     } else {
         0.0
     };
-    let mse = sq / (3 * n) as f64;
-    c.psnr_db = if mse > 0.0 {
-        10.0 * (255.0f64 * 255.0 / mse).log10()
-    } else {
-        f64::INFINITY
-    };
+    c.psnr_db = psnr_db(sq / (3 * n) as f64);
     Ok(c)
 }
 
@@ -169,11 +180,7 @@ pub struct ReferenceError {
 impl ReferenceError {
     /// One-line JSON.
     pub fn to_json(&self) -> String {
-        let psnr = if self.psnr_db.is_finite() {
-            format!("{:.4}", self.psnr_db)
-        } else {
-            "null".into()
-        };
+        let psnr = json_db(self.psnr_db, 4);
         format!(
             "{{\"rmse\":{:.5},\"psnr_db\":{psnr},\"coverage_error\":{:.6e},\"coverage_pixels\":{},\"depth_error\":{:.6e},\"depth_error_p99\":{:.6e},\"depth_pixels\":{}}}",
             self.rmse,
@@ -205,10 +212,7 @@ pub fn reference_error(
     let mut depth_err = Vec::new();
     for i in 0..n {
         let (a, b) = (img.color[i], reference.color[i]);
-        for ch in 0..3 {
-            let d = a[ch] as f64 - b[ch] as f64;
-            sq += d * d;
-        }
+        sq += rgb_squared_error(a, b);
         let dc = (a[3] as f64 - b[3] as f64).abs() / 255.0;
         cov += dc;
         if dc > 0.125 {
@@ -226,11 +230,7 @@ pub fn reference_error(
     }
     let mse = sq / (3 * n.max(1)) as f64;
     e.rmse = mse.sqrt();
-    e.psnr_db = if mse > 0.0 {
-        10.0 * (255.0f64 * 255.0 / mse).log10()
-    } else {
-        f64::INFINITY
-    };
+    e.psnr_db = psnr_db(mse);
     e.coverage_error = cov / n.max(1) as f64;
     e.depth_pixels = depth_err.len();
     if !depth_err.is_empty() {

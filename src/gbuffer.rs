@@ -524,6 +524,16 @@ mod tests {
         }
     }
 
+    /// Planes of a triangle seen in perspective (1/w varies across it).
+    fn perspective_attr() -> TriAttr {
+        let p = |c, dx, dy| Plane { c, dx, dy };
+        attr(
+            p(0.5, 0.004, -0.006),
+            p(0.1, 0.01, 0.003),
+            p(0.2, -0.002, 0.008),
+        )
+    }
+
     fn layout(filter: Filter) -> GBufferLayout {
         GBufferLayout {
             filter,
@@ -576,23 +586,7 @@ mod tests {
         ];
         let s = scene(32, tc);
         let d = TriData::new(&s, layout(Filter::Mip), 0);
-        let a = attr(
-            Plane {
-                c: 0.5,
-                dx: 0.004,
-                dy: -0.006,
-            },
-            Plane {
-                c: 0.1,
-                dx: 0.01,
-                dy: 0.003,
-            },
-            Plane {
-                c: 0.2,
-                dx: -0.002,
-                dy: 0.008,
-            },
-        );
+        let a = perspective_attr();
         let uv = |fx: f64, fy: f64| {
             let e = |p: &Plane| p.c as f64 + p.dx as f64 * fx + p.dy as f64 * fy;
             let q = e(&a.w);
@@ -620,23 +614,7 @@ mod tests {
     fn sample_px_is_sample_at_the_pixels_weights_and_lod() {
         let tc = [Vec2::ZERO, Vec2::new(8.0, 0.0), Vec2::new(0.0, 8.0)];
         let s = scene(64, tc);
-        let a = attr(
-            Plane {
-                c: 0.5,
-                dx: 0.004,
-                dy: -0.006,
-            },
-            Plane {
-                c: 0.1,
-                dx: 0.01,
-                dy: 0.003,
-            },
-            Plane {
-                c: 0.2,
-                dx: -0.002,
-                dy: 0.008,
-            },
-        );
+        let a = perspective_attr();
         for f in Filter::ALL {
             let d = TriData::new(&s, layout(f), 0);
             for (px, py) in [(0, 0), (7, 3), (-9, 12)] {

@@ -146,54 +146,18 @@ struct Common {
     #[arg(long, default_value_t = tegula::limits::SUBPIXEL_BITS,
           value_parser = clap::value_parser!(u32).range(4..=8))]
     subpixel_bits: u32,
-    /// Depth format: unorm 16 or 24 bit, float, or float reversed-Z.
-    #[arg(long, value_enum, default_value_t = DepthArg::D32f)]
-    depth: DepthArg,
+    /// Depth format: d16, d24 (unorm), d32f (float) or d32f-rev (float reversed-Z).
+    #[arg(long, default_value = "d32f", value_parser = parse_depth)]
+    depth: tegula::DepthFormat,
     /// Samples per pixel: 1, or 4 (rotated-grid MSAA, lit per sample).
     #[arg(long, default_value_t = 1, value_parser = parse_samples)]
     samples: u32,
-    /// Texture filtering of diffuse maps.
-    #[arg(long, value_enum, default_value_t = FilterArg::Bilinear)]
-    filter: FilterArg,
+    /// Texture filtering of diffuse maps: nearest, bilinear or mip.
+    #[arg(long, default_value = "bilinear", value_parser = parse_filter)]
+    filter: tegula::Filter,
     /// Every g-buffer channel whatever the scene needs (to measure the scene-driven layout).
     #[arg(long)]
     full_gbuffer: bool,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum FilterArg {
-    Nearest,
-    Bilinear,
-    Mip,
-}
-
-impl FilterArg {
-    fn filter(self) -> tegula::Filter {
-        match self {
-            FilterArg::Nearest => tegula::Filter::Nearest,
-            FilterArg::Bilinear => tegula::Filter::Bilinear,
-            FilterArg::Mip => tegula::Filter::Mip,
-        }
-    }
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum DepthArg {
-    D16,
-    D24,
-    D32f,
-    D32fRev,
-}
-
-impl DepthArg {
-    fn format(self) -> tegula::DepthFormat {
-        match self {
-            DepthArg::D16 => tegula::DepthFormat::D16,
-            DepthArg::D24 => tegula::DepthFormat::D24,
-            DepthArg::D32f => tegula::DepthFormat::D32f,
-            DepthArg::D32fRev => tegula::DepthFormat::D32fRev,
-        }
-    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -293,6 +257,15 @@ struct BenchArgs {
     common: Common,
 }
 
+fn parse_depth(s: &str) -> Result<tegula::DepthFormat, String> {
+    tegula::DepthFormat::parse(s)
+        .ok_or_else(|| format!("depth format `{s}`: use d16, d24, d32f or d32f-rev"))
+}
+
+fn parse_filter(s: &str) -> Result<tegula::Filter, String> {
+    tegula::Filter::parse(s).ok_or_else(|| format!("filter `{s}`: use nearest, bilinear or mip"))
+}
+
 fn parse_samples(s: &str) -> Result<u32, String> {
     match s {
         "1" => Ok(1),
@@ -342,9 +315,9 @@ fn options(c: &Common, encoding: Encoding) -> RenderOptions {
             ShadingArg::Forward => tegula::pipeline::Shading::Forward,
         },
         subpixel_bits: c.subpixel_bits,
-        depth: c.depth.format(),
+        depth: c.depth,
         samples: c.samples,
-        filter: c.filter.filter(),
+        filter: c.filter,
         full_gbuffer: c.full_gbuffer,
         ..RenderOptions::default()
     }
@@ -799,14 +772,11 @@ fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
             "no models given and none found in ../shared/models".into(),
         ));
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| tegula::Error::Io {
-        path: a.out.clone(),
-        source: e,
-    })?;
     let io = |p: &PathBuf, e: std::io::Error| tegula::Error::Io {
         path: p.clone(),
         source: e,
     };
+    std::fs::create_dir_all(&a.out).map_err(|e| io(&a.out, e))?;
     let lp_run = a
         .llvmpipe
         .clone()
@@ -935,7 +905,7 @@ fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
                 true,
             ),
         ];
-        let mut front_of = vec![];
+        let mut fronts = vec![];
         for (key, label, metric, log_y) in metrics {
             // Pareto front: no other setting is both at least as fast and at least as close,
             // and strictly better in one.
@@ -1002,16 +972,12 @@ fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
             ));
             std::fs::write(&svg, c.to_svg()).map_err(|e| io(&svg, e))?;
             eprintln!("tegula chart: wrote {}", svg.display());
-            front_of.push(pareto);
+            fronts.push(pareto);
         }
-        let none = vec![false; points.len()];
-        let (pc, pd) = (
-            front_of.first().unwrap_or(&none),
-            front_of.get(1).unwrap_or(&none),
-        );
+        // One front per metric: colour, then depth.
         let rows = points
             .iter()
-            .zip(pc.iter().zip(pd))
+            .zip(fronts[0].iter().zip(&fronts[1]))
             .map(|(p, (&c, &d))| (p, c, d))
             .chain(lp_point.iter().map(|p| (p, false, false)));
         for (p, fc, fd) in rows {

@@ -155,15 +155,12 @@ impl RenderOptions {
         }
     }
 
-    /// The sample positions in sub-pixel units of `vp`.
-    fn sample_shifts(&self, vp: &Viewport) -> Vec<[i32; 2]> {
+    /// The sample positions in sub-pixel units of `vp`: the first `n` of the array.
+    fn sample_shifts(&self, vp: &Viewport) -> ([[i32; 2]; 4], usize) {
         if self.samples > 1 {
-            MSAA4_OFFSETS
-                .iter()
-                .map(|o| o.map(|v| v * vp.one / 16))
-                .collect()
+            (MSAA4_OFFSETS.map(|o| o.map(|v| v * vp.one / 16)), 4)
         } else {
-            vec![[0, 0]]
+            ([[0, 0]; 4], 1)
         }
     }
 }
@@ -252,12 +249,12 @@ impl TileWorker {
 }
 
 /// What every tile of a frame shares.
+#[derive(Clone, Copy)]
 struct TileCtx<'a> {
     grid: TileGrid,
     tris: &'a FrameTris<'a>,
     scene: &'a Scene,
     layout: GBufferLayout,
-    alpha: SceneAlpha<'a>,
     params: ShadeParams<'a>,
     lights: &'a FrameLights,
     shading: Shading,
@@ -288,7 +285,6 @@ impl<'a> TileCtx<'a> {
             tris,
             scene,
             layout,
-            alpha: SceneAlpha { tris },
             params: ShadeParams::new(scene, opts.encoding, opts.background),
             lights,
             shading,
@@ -301,35 +297,18 @@ impl<'a> TileCtx<'a> {
 
     /// This context with the triangles of one sample position.
     fn with_tris<'b>(&'b self, tris: &'b FrameTris<'b>) -> TileCtx<'b> {
-        TileCtx {
-            grid: self.grid,
-            tris,
-            scene: self.scene,
-            layout: self.layout,
-            alpha: SceneAlpha { tris },
-            params: self.params,
-            lights: self.lights,
-            shading: self.shading,
-            cluster: self.cluster,
-            shifts: self.shifts,
-            far: self.far,
-            transparent_ns: self.transparent_ns,
-        }
+        TileCtx { tris, ..*self }
     }
 }
 
 /// Alpha test against the materials' `map_d` cut-outs (alpha-tested triangles are always
 /// stored in their chunk, so their attributes are at hand).
-struct SceneAlpha<'a> {
-    tris: &'a FrameTris<'a>,
-}
-
-impl AlphaTest for SceneAlpha<'_> {
+impl AlphaTest for FrameTris<'_> {
     fn keep(&self, id: u32, px: i32, py: i32) -> bool {
-        let Some(attr) = self.tris.attr(id) else {
+        let Some(attr) = self.attr(id) else {
             return true;
         };
-        let scene = self.tris.scene;
+        let scene = self.scene;
         let src = attr.src as usize;
         let m = &scene.materials[scene.material_of(src) as usize];
         let (Some(t), Some(tc)) = (m.alpha_map, scene.texcoords.as_ref()) else {
@@ -408,15 +387,8 @@ impl Renderer {
             let t3 = Instant::now();
             stats.light_time = t3 - t2;
 
-            let tris = FrameTris {
-                chunks: &self.chunks[..n_chunks],
-                scene,
-                verts: &self.verts,
-                vp,
-                cull_back: opts.cull_back_faces,
-                shift: [0, 0],
-            };
-            let shifts = opts.sample_shifts(&vp);
+            let tris = self.frame_tris(scene, n_chunks, vp);
+            let (shifts, n_shifts) = opts.sample_shifts(&vp);
             let transparent_ns = Default::default();
             let ctx = TileCtx::new(
                 grid,
@@ -425,7 +397,7 @@ impl Renderer {
                 &opts,
                 &self.lights,
                 opts.shading,
-                &shifts,
+                &shifts[..n_shifts],
                 &transparent_ns,
             );
             let tiles = split_target(&mut target, &grid);
@@ -506,14 +478,7 @@ impl Renderer {
             let t0 = Instant::now();
             self.lights.prepare(scene, camera, &grid, opts.cull_lights);
             let rays = RayFrame::new(camera, w, h);
-            let tris = FrameTris {
-                chunks: &[],
-                scene,
-                verts: &self.verts,
-                vp: Viewport::new(w, h),
-                cull_back: opts.cull_back_faces,
-                shift: [0, 0],
-            };
+            let tris = self.frame_tris(scene, 0, Viewport::new(w, h));
             let shifts = [[0, 0]];
             let transparent_ns = Default::default();
             let ctx = TileCtx::new(
@@ -528,27 +493,33 @@ impl Renderer {
             );
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
+            let want_view = view_out.is_some();
             let views: Vec<Vec<f32>> = tiles
                 .into_par_iter()
                 .map_init(
                     || TileWorker::new(size),
                     |wk, mut tt| {
                         let rect = grid.rect(tt.index);
-                        let mut view = vec![f32::NAN; size * size];
+                        let mut view = if want_view {
+                            vec![f32::NAN; size * size]
+                        } else {
+                            Vec::new()
+                        };
+                        let centre = [0.5; 2];
                         if n == 1 {
-                            raycast_tile(wk, &rect, scene, bvh, &rays, layout, [0.5; 2], &mut view);
+                            raycast_tile(wk, &rect, scene, bvh, &rays, layout, centre, &mut view);
                             deferred_shade(wk, &ctx, tt.index);
                         } else {
                             let bg = ctx.params.background.map(|b| ctx.params.encoding.decode(b));
                             wk.prepare_accum(size);
-                            let mut scratch = vec![f32::NAN; size * size];
                             for k in 0..n * n {
                                 let o = [k % n, k / n].map(|i| (i as f64 + 0.5) / n as f64);
-                                raycast_tile(wk, &rect, scene, bvh, &rays, layout, o, &mut scratch);
+                                raycast_tile(wk, &rect, scene, bvh, &rays, layout, o, &mut []);
                                 deferred_shade(wk, &ctx, tt.index);
                                 accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
                             }
-                            raycast_tile(wk, &rect, scene, bvh, &rays, layout, [0.5; 2], &mut view);
+                            // The centre ray last: its depth is the target's.
+                            raycast_tile(wk, &rect, scene, bvh, &rays, layout, centre, &mut view);
                             average(&mut wk.color, &wk.accum, &rect, size, n * n);
                         }
                         resolve(wk, &mut tt, &ctx, None, n > 1);
@@ -557,8 +528,7 @@ impl Renderer {
                 )
                 .collect();
             if let Some(out) = view_out {
-                let all = assemble(&grid, &views, f32::NAN);
-                out.copy_from_slice(&all);
+                out.copy_from_slice(&assemble(&grid, &views, f32::NAN));
             }
             Ok(FrameStats {
                 tiles: grid.count(),
@@ -633,7 +603,6 @@ impl Renderer {
             let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height)?;
             let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
-            let alpha = SceneAlpha { tris: &tris };
             let tiles: Vec<Vec<bool>> = (0..grid.count())
                 .into_par_iter()
                 .map(|tile| {
@@ -642,7 +611,7 @@ impl Renderer {
                     for (ci, chunk) in tris.chunks.iter().enumerate() {
                         for &r in chunk.bin(tile) {
                             if let Some((t, id)) = tris.setup(ci, r) {
-                                raster.draw(&rect, &t, id, &alpha);
+                                raster.draw(&rect, &t, id, &tris);
                             }
                         }
                     }
@@ -1028,7 +997,7 @@ fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect)
                         c.tris.prefetch(ci, ahead);
                     }
                     if let Some((t, id)) = c.tris.setup(ci, r) {
-                        wk.raster.draw(&rect, &t, id, &c.alpha);
+                        wk.raster.draw(&rect, &t, id, c.tris);
                     }
                 }
             }
@@ -1050,7 +1019,7 @@ fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect)
                     };
                     let data = TriData::new(c.scene, c.layout, attr.src as usize);
                     let (color, lights) = (&mut wk.color, &wk.lights);
-                    wk.raster.draw_each(&rect, &t, id, &c.alpha, |x, y| {
+                    wk.raster.draw_each(&rect, &t, id, c.tris, |x, y| {
                         color.set(
                             y * size + x,
                             shade_fragment(c, lights, &attr, &data, &rect, x, y),
@@ -1180,7 +1149,7 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
         let id = stored_id(ci as usize, l);
         let data = TriData::new(c.scene, c.layout, attr.src as usize);
         let (color, lights) = (&mut wk.color, &wk.lights);
-        wk.raster.test_each(rect, &tri, id, &c.alpha, |x, y, _| {
+        wk.raster.test_each(rect, &tri, id, c.tris, |x, y, _| {
             let src = shade_fragment(c, lights, attr, &data, rect, x, y);
             let i = y * size + x;
             let dst = color.get(i);
@@ -1273,7 +1242,7 @@ fn resolve(
 
 /// Primary rays of one tile into its raster buffers and g-buffer, through position `offset`
 /// (in pixels from the top-left corner; `[0.5, 0.5]` is the centre) of every pixel. `view`
-/// receives each ray's view depth, NaN for a miss.
+/// (tile-sized, or empty when not wanted) receives each ray's view depth, NaN for a miss.
 #[allow(clippy::too_many_arguments)]
 fn raycast_tile(
     wk: &mut TileWorker,
@@ -1296,10 +1265,12 @@ fn raycast_tile(
                 rect.y0 as f64 + y as f64 + oy,
             );
             let dir = rays.dir0 + rays.dx * px + rays.dy * py;
-            view[y * size + x] = f32::NAN;
             // The ray is scaled so that t is the view depth: hits between near and far count.
-            if let Some(h) = bvh.intersect(scene, rays.eye, dir, rays.near, rays.far) {
-                view[y * size + x] = h.t as f32;
+            let hit = bvh.intersect(scene, rays.eye, dir, rays.near, rays.far);
+            if let Some(v) = view.get_mut(y * size + x) {
+                *v = hit.as_ref().map_or(f32::NAN, |h| h.t as f32);
+            }
+            if let Some(h) = hit {
                 let z_ndc = -rays.p22 + rays.p32 / h.t;
                 let depth = ((z_ndc * 0.5 + 0.5) as f32).clamp(0.0, 1.0);
                 wk.raster.set(x, y, depth, h.src);

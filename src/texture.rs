@@ -31,13 +31,7 @@ fn linear_to_srgb_table() -> &'static [u8; ENCODE_STEPS] {
     T.get_or_init(|| {
         let mut t = [0u8; ENCODE_STEPS];
         for (i, v) in t.iter_mut().enumerate() {
-            let c = i as f32 / (ENCODE_STEPS - 1) as f32;
-            let s = if c <= 0.0031308 {
-                c * 12.92
-            } else {
-                1.055 * c.powf(1.0 / 2.4) - 0.055
-            };
-            *v = (s * 255.0).round().clamp(0.0, 255.0) as u8;
+            *v = encode_srgb_exact(i as f32 / (ENCODE_STEPS - 1) as f32);
         }
         t
     })
@@ -169,7 +163,8 @@ impl std::fmt::Debug for MipCache {
     }
 }
 
-/// Linear value → sRGB byte, exactly (the mip chain is built once, so no table).
+/// Linear value → sRGB byte by the transfer function itself (the encoding table's entries; the
+/// mip chain, built once, calls it directly).
 fn encode_srgb_exact(c: f32) -> u8 {
     let c = if c.is_finite() {
         c.clamp(0.0, 1.0)
@@ -214,14 +209,7 @@ pub(crate) fn build_mip_chain(t: &Texture) -> Vec<MipLevel> {
     let mut cur: Vec<[f32; 4]> = t
         .texels
         .iter()
-        .map(|p| {
-            [
-                lut[p[0] as usize],
-                lut[p[1] as usize],
-                lut[p[2] as usize],
-                p[3] as f32 / 255.0,
-            ]
-        })
+        .map(|&p| decode(lut, p).to_array())
         .collect();
     let mut levels = Vec::new();
     while w > 1 || h > 1 {

@@ -5,9 +5,7 @@ use support::*;
 use tegula::compare::compare;
 use tegula::glam::{Vec2, Vec3};
 use tegula::scene::SceneBuilder;
-use tegula::{
-    Bvh, Camera, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer, Scene,
-};
+use tegula::{Bvh, Camera, Encoding, Framebuffer, Lights, RenderOptions, Renderer, Scene};
 
 const TOL_PX: f64 = 1.0 / 256.0;
 
@@ -344,29 +342,7 @@ fn fans_of_slivers_are_watertight() {
 /// with the ray caster's exact hit points where the texture is magnified.
 #[test]
 fn perspective_correct_texturing_matches_the_ray_caster() {
-    let mut b = SceneBuilder::new();
-    let tex = b.texture(tegula::demo::checker(64, 8, [230, 230, 230], [20, 20, 20]));
-    let m = b.material(Material {
-        diffuse: Vec3::ONE,
-        diffuse_map: Some(tex),
-        ..Material::default()
-    });
-    tegula::demo::add_ground(&mut b, Vec3::ZERO, 20.0, 4.0, m);
-    let s = b
-        .build(Lights {
-            ambient: Vec3::ONE,
-            directional: vec![],
-            points: vec![],
-        })
-        .unwrap();
-    let cam = Camera {
-        eye: Vec3::new(0.0, 1.0, 19.0),
-        target: Vec3::new(0.0, 0.6, 10.0),
-        up: Vec3::Y,
-        fov_y_deg: 60.0,
-        near: 0.1,
-        far: 100.0,
-    };
+    let (s, cam) = checker_ground();
     let (w, h) = (320, 240);
     let o = raster_vs_raytrace(&s, &cam, w, h, Encoding::Linear);
     assert_eq!(o.cmp.unexplained_mismatches, 0);

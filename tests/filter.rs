@@ -2,22 +2,16 @@
 //! textures, leaves magnified ones bit-identical to bilinear, and keeps forward == deferred and
 //! thread-count determinism.
 
+mod support;
+use support::{checker_ground, unlit};
 use tegula::glam::{Vec2, Vec3};
 use tegula::pipeline::Shading;
 use tegula::scene::SceneBuilder;
 use tegula::texture::{srgb_to_linear_table, Filter};
-use tegula::{Camera, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer, Scene};
+use tegula::{Camera, Encoding, Framebuffer, Material, RenderOptions, Renderer, Scene};
 
 const LIGHT: [u8; 3] = [230, 230, 230];
 const DARK: [u8; 3] = [20, 20, 20];
-
-fn unlit() -> Lights {
-    Lights {
-        ambient: Vec3::ONE,
-        directional: vec![],
-        points: vec![],
-    }
-}
 
 fn render(s: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
     let mut r = Renderer::new(o).unwrap();
@@ -74,28 +68,6 @@ fn facing_camera() -> Camera {
     }
 }
 
-/// The checkerboard plane receding to the horizon (magnified at the bottom of the image,
-/// strongly minified towards the top).
-fn ground() -> (Scene, Camera) {
-    let mut b = SceneBuilder::new();
-    let tex = b.texture(tegula::demo::checker(64, 8, LIGHT, DARK));
-    let m = b.material(Material {
-        diffuse: Vec3::ONE,
-        diffuse_map: Some(tex),
-        ..Material::default()
-    });
-    tegula::demo::add_ground(&mut b, Vec3::ZERO, 20.0, 4.0, m);
-    let cam = Camera {
-        eye: Vec3::new(0.0, 1.0, 19.0),
-        target: Vec3::new(0.0, 0.6, 10.0),
-        up: Vec3::Y,
-        fov_y_deg: 60.0,
-        near: 0.1,
-        far: 100.0,
-    };
-    (b.build(unlit()).unwrap(), cam)
-}
-
 /// RMS difference of the red channel, and the red channel's variance, over all pixels.
 fn rms_and_variance(a: &Framebuffer, reference: &Framebuffer) -> (f64, f64) {
     let n = a.color.len() as f64;
@@ -149,7 +121,7 @@ fn mip_removes_the_aliasing_of_a_minified_checkerboard() {
 
 #[test]
 fn mip_lowers_the_error_of_the_receding_plane_far_away() {
-    let (s, cam) = ground();
+    let (s, cam) = checker_ground();
     let (w, h) = (320, 240);
     let mip = render(&s, &cam, w, h, opts(Filter::Mip));
     let bil = render(&s, &cam, w, h, opts(Filter::Bilinear));
@@ -202,7 +174,7 @@ fn magnified_textures_are_bilinear_exactly_under_mip() {
     assert!(distinct(&bil) > 2);
 
     // The receding plane: its magnified lower part is bilinear, its minified far part is not.
-    let (s, cam) = ground();
+    let (s, cam) = checker_ground();
     let (w, h) = (320, 240);
     let mip = render(&s, &cam, w, h, opts(Filter::Mip));
     let bil = render(&s, &cam, w, h, opts(Filter::Bilinear));
@@ -220,7 +192,7 @@ fn magnified_textures_are_bilinear_exactly_under_mip() {
 
 #[test]
 fn forward_and_deferred_agree_to_the_byte_with_every_filter() {
-    let (ground, gcam) = ground();
+    let (ground, gcam) = checker_ground();
     let (demo, dcam) = tegula::demo::demo_scene();
     for (name, s, cam) in [("ground", &ground, &gcam), ("demo", &demo, &dcam)] {
         for filter in Filter::ALL {
@@ -239,7 +211,7 @@ fn forward_and_deferred_agree_to_the_byte_with_every_filter() {
 
 #[test]
 fn mip_rendering_is_deterministic_across_threads_and_tiles() {
-    let (ground, gcam) = ground();
+    let (ground, gcam) = checker_ground();
     let (demo, dcam) = tegula::demo::demo_scene();
     for (name, s, cam) in [("ground", &ground, &gcam), ("demo", &demo, &dcam)] {
         let one = render(

@@ -168,14 +168,7 @@ fn multisampled_images_do_not_depend_on_threads_tiles_or_shading() {
 #[test]
 fn depth_formats_resolve_close_surfaces_as_their_precision_allows() {
     let mut b = SceneBuilder::new();
-    let red = b.material(Material {
-        emissive: Vec3::X,
-        ..Material::diffuse("red", Vec3::ZERO)
-    });
-    let green = b.material(Material {
-        emissive: Vec3::Y,
-        ..Material::diffuse("green", Vec3::ZERO)
-    });
+    let (red, green) = red_and_green(&mut b);
     quad(&mut b, [-90.0, 90.0], [-60.0, 60.0], -100.0, Vec3::Z, red);
     quad(&mut b, [-90.0, 90.0], [-60.0, 60.0], -99.95, Vec3::Z, green);
     let s = b.build(front_light()).unwrap();
@@ -235,14 +228,7 @@ fn depth_formats_resolve_close_surfaces_as_their_precision_allows() {
 #[test]
 fn reversed_z_separates_what_standard_float_depth_cannot() {
     let mut b = SceneBuilder::new();
-    let red = b.material(Material {
-        emissive: Vec3::X,
-        ..Material::diffuse("red", Vec3::ZERO)
-    });
-    let green = b.material(Material {
-        emissive: Vec3::Y,
-        ..Material::diffuse("green", Vec3::ZERO)
-    });
+    let (red, green) = red_and_green(&mut b);
     for (z, m) in [(-1000.0, red), (-999.0, green)] {
         let v: Vec<u32> = [
             (-600.0, -400.0),

@@ -156,13 +156,7 @@ fn nearest_fragment_wins_whatever_the_order() {
             quad(&mut b, 0.0, green);
             quad(&mut b, 0.5, red);
         }
-        let s = b
-            .build(Lights {
-                ambient: Vec3::ONE,
-                directional: vec![],
-                points: vec![],
-            })
-            .unwrap();
+        let s = b.build(support::unlit()).unwrap();
         let c = cam(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 0.1, 10.0);
         let fb = support::render(&s, &c, 64, 64, 2, 16);
         assert_eq!(

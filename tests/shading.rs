@@ -5,7 +5,7 @@ use support::*;
 use tegula::glam::Vec3;
 use tegula::pipeline::Shading;
 use tegula::scene::SceneBuilder;
-use tegula::{Camera, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer, Scene};
+use tegula::{Camera, Encoding, Framebuffer, Material, RenderOptions, Renderer, Scene};
 
 fn render_with(scene: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
     let mut r = Renderer::new(o).unwrap();
@@ -89,15 +89,6 @@ fn light_culling_never_drops_a_light_that_reaches_a_pixel() {
                 .count();
             assert_eq!(differ, 0, "{name}, clustered {cluster}, tile {tile}: {differ} pixels differ from unculled shading");
         }
-    }
-}
-
-/// Lighting that makes the shaded colour equal the albedo, to check blending arithmetic.
-fn unlit() -> Lights {
-    Lights {
-        ambient: Vec3::ONE,
-        directional: vec![],
-        points: vec![],
     }
 }
 

@@ -62,5 +62,50 @@ pub fn read_png(path: &std::path::Path) -> (u32, u32, Vec<[u8; 4]>) {
     (w, h, img.pixels().map(|p| p.0).collect())
 }
 
+/// Two unlit materials, red and green (emissive only): which surface a pixel shows is its
+/// colour. Returns `(red, green)`.
+pub fn red_and_green(b: &mut tegula::SceneBuilder) -> (u32, u32) {
+    let mut m = |name: &str, c: glam::Vec3| {
+        b.material(tegula::Material {
+            emissive: c,
+            ..tegula::Material::diffuse(name, glam::Vec3::ZERO)
+        })
+    };
+    (m("red", glam::Vec3::X), m("green", glam::Vec3::Y))
+}
+
+/// A 64² checkerboard (texels 230 and 20) on a 40-unit ground plane seen from 1 unit above it,
+/// unlit (ambient 1): magnified at the bottom of the image, strongly minified towards the
+/// horizon.
+pub fn checker_ground() -> (Scene, Camera) {
+    use glam::Vec3;
+    let mut b = tegula::SceneBuilder::new();
+    let tex = b.texture(tegula::demo::checker(64, 8, [230; 3], [20; 3]));
+    let m = b.material(tegula::Material {
+        diffuse: Vec3::ONE,
+        diffuse_map: Some(tex),
+        ..tegula::Material::default()
+    });
+    tegula::demo::add_ground(&mut b, Vec3::ZERO, 20.0, 4.0, m);
+    let cam = Camera {
+        eye: Vec3::new(0.0, 1.0, 19.0),
+        target: Vec3::new(0.0, 0.6, 10.0),
+        up: Vec3::Y,
+        fov_y_deg: 60.0,
+        near: 0.1,
+        far: 100.0,
+    };
+    (b.build(unlit()).expect("scene"), cam)
+}
+
+/// Ambient light 1 only: every surface shows its albedo (and emission) unshaded.
+pub fn unlit() -> tegula::Lights {
+    tegula::Lights {
+        ambient: glam::Vec3::ONE,
+        directional: vec![],
+        points: vec![],
+    }
+}
+
 pub mod naive;
 pub mod sweeps;

@@ -195,14 +195,7 @@ pub fn sliver_errors(aspect: f64) -> (usize, usize, usize) {
 pub fn zfight_pixels(ratio: f64, format: Option<DepthFormat>) -> usize {
     let far = 1000.0f64;
     let mut b = SceneBuilder::new();
-    let red = b.material(Material {
-        emissive: Vec3::X,
-        ..Material::diffuse("far", Vec3::ZERO)
-    });
-    let green = b.material(Material {
-        emissive: Vec3::Y,
-        ..Material::diffuse("near", Vec3::ZERO)
-    });
+    let (red, green) = super::red_and_green(&mut b);
     for (scale, m) in [(1.0, red), (1.0 - 1e-4, green)] {
         let v: Vec<u32> = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
             .iter()
