@@ -140,15 +140,14 @@ pub struct ChunkBins {
     tlist: Vec<TriRef>,
     /// What happened to this chunk's input.
     pub stats: FrontStats,
-    /// Pixels by which the per-tile edge test grows its box (the tile clipped to the
-    /// triangle's): 1 when samples lie off pixel centres (multisampling; offsets below one
-    /// pixel stay inside the grown box, and an edge function's maximum over it is at a corner),
-    /// else 0.
-    pub sample_slack: i32,
 }
 
 /// Appends `(tile, r)` for every tile the triangle touches, skipping tiles of its box that its
 /// edges miss (long thin diagonals). `t` is needed only when the box spans several tiles.
+///
+/// `slack` pixels grow the box the edge test looks at (the tile clipped to the triangle's): 1
+/// when samples lie off pixel centres (multisampling; offsets below one pixel stay inside the
+/// grown box, and an edge function's maximum over it is at a corner), else 0.
 fn bin_tiles(
     pairs: &mut Vec<(u32, TriRef)>,
     bbox: [i32; 4],
@@ -201,31 +200,38 @@ impl ChunkBins {
     }
 
     /// Stores a set-up triangle and bins it; transparent triangles go to a second set of bins,
-    /// drawn after opaque shading.
-    pub fn push(&mut self, t: TriSetup, a: TriAttr, grid: &TileGrid, transparent: bool) {
+    /// drawn after opaque shading. `slack` as in `bin_tiles` (1 when multisampling).
+    pub fn push(
+        &mut self,
+        t: TriSetup,
+        a: TriAttr,
+        grid: &TileGrid,
+        slack: i32,
+        transparent: bool,
+    ) {
         let local = self.tris.len() as u32;
         let pairs = if transparent {
             &mut self.tpairs
         } else {
             &mut self.pairs
         };
-        if bin_tiles(
-            pairs,
-            t.bbox,
-            Some(&t),
-            grid,
-            STORED | local,
-            self.sample_slack,
-        ) {
+        if bin_tiles(pairs, t.bbox, Some(&t), grid, STORED | local, slack) {
             self.tris.push(t);
             self.attrs.push(a);
         }
     }
 
     /// Bins source triangle `src` by reference. `t` (its raster set-up) is needed only when its
-    /// box spans several tiles.
-    pub fn push_source(&mut self, src: u32, bbox: [i32; 4], t: Option<&TriSetup>, grid: &TileGrid) {
-        bin_tiles(&mut self.pairs, bbox, t, grid, src, self.sample_slack);
+    /// box spans several tiles; `slack` as in [`ChunkBins::push`].
+    pub fn push_source(
+        &mut self,
+        src: u32,
+        bbox: [i32; 4],
+        t: Option<&TriSetup>,
+        grid: &TileGrid,
+        slack: i32,
+    ) {
+        bin_tiles(&mut self.pairs, bbox, t, grid, src, slack);
     }
 
     /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).
@@ -414,9 +420,9 @@ mod tests {
         // A thin diagonal sliver from the top-left to the bottom-right corner.
         let diag = px_tri(&vp, [(0.0, 0.0), (64.0, 63.0), (63.0, 64.0)]);
         let small = px_tri(&vp, [(1.0, 1.0), (5.0, 1.0), (1.0, 5.0)]);
-        c.push(small, TriAttr::default(), &grid, false);
-        c.push(diag, TriAttr::default(), &grid, false);
-        c.push(small, TriAttr::default(), &grid, false);
+        c.push(small, TriAttr::default(), &grid, 0, false);
+        c.push(diag, TriAttr::default(), &grid, 0, false);
+        c.push(small, TriAttr::default(), &grid, 0, false);
         c.finish(&grid);
         assert_eq!(c.bin(0), &[STORED, STORED | 1, STORED | 2]);
         // The diagonal touches the 4 diagonal tiles and their neighbours at most, never the

@@ -818,7 +818,8 @@ fn front_end(
     let (vp, grid, cull_back, mat_flags) = (&fp.vp, &fp.grid, fp.cull_back, fp.mat_flags);
     let (eye, eye_rel_clip) = (fp.eye, &fp.eye_rel_clip);
     chunk.clear();
-    chunk.sample_slack = (vp.sample_margin > 0) as i32;
+    // Samples off pixel centres may cover pixels of a tile whose centres the edges miss.
+    let slack = (vp.sample_margin > 0) as i32;
     let nv = v.screen.len();
     let mut poly = Polygon::default();
     let mut st = FrontStats::default();
@@ -850,7 +851,7 @@ fn front_end(
             match setup_triangle(sv, vp, cull_back, src as u32, flags) {
                 Ok((ts, ta)) => {
                     st.setup += 1;
-                    chunk.push(ts, ta, grid, flags & FLAG_TRANSPARENT != 0)
+                    chunk.push(ts, ta, grid, slack, flags & FLAG_TRANSPARENT != 0)
                 }
                 Err(e) => count(e, st),
             }
@@ -873,7 +874,7 @@ fn front_end(
                     let one_tile =
                         c.bbox[0] / ts == c.bbox[2] / ts && c.bbox[1] / ts == c.bbox[3] / ts;
                     let t = (!one_tile).then(|| raster_setup(&c, vp, 0));
-                    chunk.push_source(src as u32, c.bbox, t.as_ref(), grid);
+                    chunk.push_source(src as u32, c.bbox, t.as_ref(), grid, slack);
                 }
                 Err(e) => count(e, &mut st),
             }

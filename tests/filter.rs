@@ -3,22 +3,15 @@
 //! thread-count determinism.
 
 mod support;
-use support::{checker_ground, unlit};
+use support::{checker_ground, render_with, unlit};
 use tegula::glam::{Vec2, Vec3};
 use tegula::pipeline::Shading;
 use tegula::scene::SceneBuilder;
 use tegula::texture::{srgb_to_linear_table, Filter};
-use tegula::{Camera, Encoding, Framebuffer, Material, RenderOptions, Renderer, Scene};
+use tegula::{Camera, Encoding, Framebuffer, Material, RenderOptions, Scene};
 
 const LIGHT: [u8; 3] = [230, 230, 230];
 const DARK: [u8; 3] = [20, 20, 20];
-
-fn render(s: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
-    let mut r = Renderer::new(o).unwrap();
-    let mut fb = Framebuffer::new(w, h, true).unwrap();
-    r.render(s, cam, &mut fb).unwrap();
-    fb
-}
 
 fn opts(filter: Filter) -> RenderOptions {
     RenderOptions {
@@ -93,7 +86,7 @@ fn mip_removes_the_aliasing_of_a_minified_checkerboard() {
     // of 8 texels are a third of a pixel wide.
     let (w, h) = (128, 128);
     let cam = facing_camera();
-    let flat = render(
+    let flat = render_with(
         &facing_quad(64.0, false),
         &cam,
         w,
@@ -105,9 +98,9 @@ fn mip_removes_the_aliasing_of_a_minified_checkerboard() {
         "quad fills the view"
     );
     let s = facing_quad(64.0, true);
-    let mip = render(&s, &cam, w, h, opts(Filter::Mip));
-    let bil = render(&s, &cam, w, h, opts(Filter::Bilinear));
-    let near = render(&s, &cam, w, h, opts(Filter::Nearest));
+    let mip = render_with(&s, &cam, w, h, opts(Filter::Mip));
+    let bil = render_with(&s, &cam, w, h, opts(Filter::Bilinear));
+    let near = render_with(&s, &cam, w, h, opts(Filter::Nearest));
     let (e_mip, v_mip) = rms_and_variance(&mip, &flat);
     let (e_bil, v_bil) = rms_and_variance(&bil, &flat);
     let (e_near, _) = rms_and_variance(&near, &flat);
@@ -123,8 +116,8 @@ fn mip_removes_the_aliasing_of_a_minified_checkerboard() {
 fn mip_lowers_the_error_of_the_receding_plane_far_away() {
     let (s, cam) = checker_ground();
     let (w, h) = (320, 240);
-    let mip = render(&s, &cam, w, h, opts(Filter::Mip));
-    let bil = render(&s, &cam, w, h, opts(Filter::Bilinear));
+    let mip = render_with(&s, &cam, w, h, opts(Filter::Mip));
+    let bil = render_with(&s, &cam, w, h, opts(Filter::Bilinear));
     let lut = srgb_to_linear_table();
     let avg = Encoding::Linear.encode((lut[LIGHT[0] as usize] + lut[DARK[0] as usize]) / 2.0);
     let covered = |fb: &Framebuffer, i: usize| fb.depth.as_ref().unwrap()[i] < 1.0;
@@ -156,14 +149,14 @@ fn magnified_textures_are_bilinear_exactly_under_mip() {
     let (w, h) = (128, 128);
     let s = facing_quad(1.0, true);
     let cam = facing_camera();
-    let mip = render(&s, &cam, w, h, opts(Filter::Mip));
-    let bil = render(&s, &cam, w, h, opts(Filter::Bilinear));
+    let mip = render_with(&s, &cam, w, h, opts(Filter::Mip));
+    let bil = render_with(&s, &cam, w, h, opts(Filter::Bilinear));
     assert!(
         mip.color == bil.color,
         "magnified: mip differs from bilinear"
     );
     // Nearest gives only the two texel colours; bilinear blends at cell edges.
-    let near = render(&s, &cam, w, h, opts(Filter::Nearest));
+    let near = render_with(&s, &cam, w, h, opts(Filter::Nearest));
     let distinct = |fb: &Framebuffer| {
         let mut c: Vec<[u8; 4]> = fb.color.clone();
         c.sort();
@@ -176,8 +169,8 @@ fn magnified_textures_are_bilinear_exactly_under_mip() {
     // The receding plane: its magnified lower part is bilinear, its minified far part is not.
     let (s, cam) = checker_ground();
     let (w, h) = (320, 240);
-    let mip = render(&s, &cam, w, h, opts(Filter::Mip));
-    let bil = render(&s, &cam, w, h, opts(Filter::Bilinear));
+    let mip = render_with(&s, &cam, w, h, opts(Filter::Mip));
+    let bil = render_with(&s, &cam, w, h, opts(Filter::Bilinear));
     let row = |fb: &Framebuffer, y: usize| fb.color[y * w as usize..(y + 1) * w as usize].to_vec();
     // A pixel spans one texel vertically about 5.7 units away, ~147 rows down (isotropic LOD:
     // the longer, vertical derivative decides); below that, LOD < 0 and mip is bilinear.
@@ -201,8 +194,8 @@ fn forward_and_deferred_agree_to_the_byte_with_every_filter() {
                 encoding: Encoding::Srgb,
                 ..opts(filter)
             };
-            let d = render(s, cam, 256, 192, o(Shading::Deferred));
-            let f = render(s, cam, 256, 192, o(Shading::Forward));
+            let d = render_with(s, cam, 256, 192, o(Shading::Deferred));
+            let f = render_with(s, cam, 256, 192, o(Shading::Forward));
             let differ = d.color.iter().zip(&f.color).filter(|(a, b)| a != b).count();
             assert_eq!(differ, 0, "{name} {}: {differ} px differ", filter.name());
         }
@@ -214,7 +207,7 @@ fn mip_rendering_is_deterministic_across_threads_and_tiles() {
     let (ground, gcam) = checker_ground();
     let (demo, dcam) = tegula::demo::demo_scene();
     for (name, s, cam) in [("ground", &ground, &gcam), ("demo", &demo, &dcam)] {
-        let one = render(
+        let one = render_with(
             s,
             cam,
             256,
@@ -230,7 +223,7 @@ fn mip_rendering_is_deterministic_across_threads_and_tiles() {
                 tile_size: tile,
                 ..opts(Filter::Mip)
             };
-            let other = render(s, cam, 256, 192, o);
+            let other = render_with(s, cam, 256, 192, o);
             assert!(
                 one.color == other.color,
                 "{name}: {threads} threads, tile {tile}"

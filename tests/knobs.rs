@@ -9,15 +9,8 @@ use tegula::pipeline::Shading;
 use tegula::scene::DirectionalLight;
 use tegula::{
     Bvh, Camera, DepthFormat, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer,
-    Scene, SceneBuilder,
+    SceneBuilder,
 };
-
-fn draw(scene: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
-    let mut r = Renderer::new(o).unwrap();
-    let mut fb = Framebuffer::new(w, h, true).unwrap();
-    r.render(scene, cam, &mut fb).unwrap();
-    fb
-}
 
 fn base() -> RenderOptions {
     RenderOptions {
@@ -73,8 +66,8 @@ fn multisampling_lights_samples_and_never_averages_normals() {
     let s = b.build(front_light()).unwrap();
     let c = cam(5.0, 0.5, 20.0);
     let (w, h) = (63, 41);
-    let one = draw(&s, &c, w, h, base());
-    let four = draw(
+    let one = render_with(&s, &c, w, h, base());
+    let four = render_with(
         &s,
         &c,
         w,
@@ -121,13 +114,13 @@ fn multisampled_images_do_not_depend_on_threads_tiles_or_shading() {
         samples: 4,
         ..base()
     };
-    let a = draw(&s, &c, 200, 120, o.clone());
+    let a = render_with(&s, &c, 200, 120, o.clone());
     for (threads, tile, shading) in [
         (1, 64, Shading::Deferred),
         (2, 16, Shading::Deferred),
         (3, 32, Shading::Forward),
     ] {
-        let b = draw(
+        let b = render_with(
             &s,
             &c,
             200,
@@ -146,7 +139,7 @@ fn multisampled_images_do_not_depend_on_threads_tiles_or_shading() {
         assert!(a.depth == b.depth);
     }
     // And it is an anti-aliased version of the one-sample image: same interior colours.
-    let one = draw(&s, &c, 200, 120, base());
+    let one = render_with(&s, &c, 200, 120, base());
     let same = a
         .color
         .iter()
@@ -184,7 +177,7 @@ fn depth_formats_resolve_close_surfaces_as_their_precision_allows() {
         DepthFormat::D32f,
         DepthFormat::D32fRev,
     ] {
-        let fb = draw(
+        let fb = render_with(
             &s,
             &c,
             w,
@@ -248,7 +241,7 @@ fn reversed_z_separates_what_standard_float_depth_cannot() {
         ..cam(0.0, 0.01, 10_000.0)
     };
     let count = |fmt| {
-        let fb = draw(
+        let fb = render_with(
             &s,
             &c,
             64,
@@ -310,8 +303,8 @@ fn four_subpixel_bits_stay_watertight_but_move_edges() {
     let p = find_model("spot/cow.obj").unwrap();
     let s = load_spec(&p);
     let c = spec_camera(&s);
-    let a = draw(&s, &c, 320, 180, base());
-    let b = draw(
+    let a = render_with(&s, &c, 320, 180, base());
+    let b = render_with(
         &s,
         &c,
         320,
@@ -420,7 +413,7 @@ fn knob_errors_against_the_reference_move_the_right_way() {
         .reference_into(&s, &bvh, &c, reference.target(), 6)
         .unwrap();
     let err = |o: RenderOptions| {
-        let fb = draw(&s, &c, w, h, o.clone());
+        let fb = render_with(&s, &c, w, h, o.clone());
         tegula::compare::reference_error(&fb, o.depth, &c, &reference, &view).unwrap()
     };
     let d = err(base());

@@ -5,14 +5,7 @@ use support::*;
 use tegula::glam::Vec3;
 use tegula::pipeline::Shading;
 use tegula::scene::SceneBuilder;
-use tegula::{Camera, Encoding, Framebuffer, Material, RenderOptions, Renderer, Scene};
-
-fn render_with(scene: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
-    let mut r = Renderer::new(o).unwrap();
-    let mut fb = Framebuffer::new(w, h, true).unwrap();
-    r.render(scene, cam, &mut fb).unwrap();
-    fb
-}
+use tegula::{Camera, Encoding, Material, RenderOptions, Scene};
 
 fn opts(shading: Shading) -> RenderOptions {
     RenderOptions {

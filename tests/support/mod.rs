@@ -41,13 +41,18 @@ pub fn spec_camera(s: &Scene) -> Camera {
 
 /// Renders with the given threads and tile size (linear encoding, depth on).
 pub fn render(s: &Scene, cam: &Camera, w: u32, h: u32, threads: usize, tile: u32) -> Framebuffer {
-    let mut r = Renderer::new(RenderOptions {
+    let o = RenderOptions {
         threads,
         tile_size: tile,
         encoding: Encoding::Linear,
         ..RenderOptions::default()
-    })
-    .expect("renderer");
+    };
+    render_with(s, cam, w, h, o)
+}
+
+/// Renders a `w × h` frame with depth under options `o`.
+pub fn render_with(s: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
+    let mut r = Renderer::new(o).expect("renderer");
     let mut fb = Framebuffer::new(w, h, true).expect("framebuffer");
     r.render(s, cam, &mut fb).expect("render");
     fb
