@@ -16,8 +16,8 @@ fn write(name: &str, c: Chart) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs");
     let _ = std::fs::create_dir_all(&dir);
     let p = dir.join(name);
-    std::fs::write(&p, c.to_svg()).expect("write chart");
-    println!("wrote {}", p.display());
+    let png = c.write(&p).expect("write chart");
+    println!("wrote {} and {}", p.display(), png.display());
 }
 
 /// A sweep chart: log error axis, the given series.

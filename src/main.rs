@@ -679,11 +679,15 @@ fn lights(a: LightsArgs) -> tegula::Result<()> {
         ],
         vlines,
     };
-    std::fs::write(&a.svg, chart.to_svg()).map_err(|e| tegula::Error::Io {
+    let png = chart.write(&a.svg).map_err(|e| tegula::Error::Io {
         path: a.svg.clone(),
         source: e,
     })?;
-    eprintln!("tegula: chart written to {}", a.svg.display());
+    eprintln!(
+        "tegula: chart written to {} and {}",
+        a.svg.display(),
+        png.display()
+    );
     Ok(())
 }
 
@@ -970,8 +974,12 @@ fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
                 "knobs-{}-{key}.svg",
                 name.replace([' ', '(', ')'], "")
             ));
-            std::fs::write(&svg, c.to_svg()).map_err(|e| io(&svg, e))?;
-            eprintln!("tegula chart: wrote {}", svg.display());
+            let png = c.write(&svg).map_err(|e| io(&svg, e))?;
+            eprintln!(
+                "tegula chart: wrote {} and {}",
+                svg.display(),
+                png.display()
+            );
             fronts.push(pareto);
         }
         // One front per metric: colour, then depth.
