@@ -54,9 +54,12 @@ struct ChartArgs {
     /// Reference rays per pixel along each axis (N×N stratified).
     #[arg(long, default_value_t = 8)]
     reference: u32,
-    /// Timed frames per setting (the median is reported).
+    /// Timed frames per setting and round (the median is taken).
     #[arg(long, default_value_t = 7)]
     frames: usize,
+    /// Interleaved rounds over all settings; the best round's median is reported.
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
     /// The llvmpipe harness (../shared/peers/llvmpipe/run.sh; used when it and
     /// $PEERS_WORK/llvmpipe/lp_bench exist).
     #[arg(long)]
@@ -820,59 +823,82 @@ fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
         })?;
         let mut reference = Framebuffer::new(a.width, a.height, false)?;
         let view = refr.reference_into(&scene, &bvh, &camera, reference.target(), a.reference)?;
+        // Every setting's renderer and its first frame (the error is measured on it), then
+        // `rounds` interleaved rounds of timed frames: the best round's median counts, so all
+        // settings are timed in the same window of a noisy machine.
+        let mut runs = vec![];
         let mut points: Vec<KnobPoint> = Vec::new();
         for (setting, mut o) in knob_settings(*textured) {
             o.threads = a.threads;
             let mut r = Renderer::new(o.clone())?;
             let mut fb = Framebuffer::new(a.width, a.height, true)?;
             r.render(&scene, &camera, &mut fb)?;
-            let mut t = vec![];
-            for _ in 0..a.frames.max(1) {
-                let t0 = Instant::now();
-                r.render(&scene, &camera, &mut fb)?;
-                t.push(t0.elapsed().as_secs_f64() * 1e3);
-            }
             let err = tegula::compare::reference_error(&fb, o.depth, &camera, &reference, &view)?;
-            eprintln!(
-                "  {setting}: {:.3} ms, {}",
-                median(t.clone()),
-                err.to_json()
-            );
             points.push(KnobPoint {
                 setting,
-                ms: median(t),
+                ms: f64::INFINITY,
                 err,
             });
+            runs.push((r, fb));
         }
-        let mut lp_point = None;
-        if have_lp && !*textured {
-            let prefix = a.out.join(format!("llvmpipe-{}", name.replace(' ', "_")));
-            let threads = if a.threads == 0 {
-                std::thread::available_parallelism().map_or(1, |n| n.get())
-            } else {
-                a.threads
-            };
+        // llvmpipe (SCENE_SPEC scenes only: the harness draws the spec's shading) runs once
+        // per round too; its harness reports the median frame time on its last stdout line.
+        let use_lp = have_lp && !*textured;
+        let lp_prefix = a.out.join(format!("llvmpipe-{}", name.replace(' ', "_")));
+        let lp_threads = if a.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            a.threads
+        };
+        let run_lp = || -> tegula::Result<(Option<f64>, String)> {
             let out = std::process::Command::new(&lp_run)
                 .arg(path)
                 .args([
                     a.width.to_string(),
                     a.height.to_string(),
                     a.frames.max(1).to_string(),
-                    threads.to_string(),
+                    lp_threads.to_string(),
                 ])
-                .arg(&prefix)
+                .arg(&lp_prefix)
                 .output()
                 .map_err(|e| io(&lp_run, e))?;
             let stdout = String::from_utf8_lossy(&out.stdout);
-            let ms = stdout
-                .lines()
-                .last()
-                .and_then(|l| l.split("\"median_ms\":").nth(1))
+            let last = stdout.lines().last().unwrap_or("").to_string();
+            let ms = last
+                .split("\"median_ms\":")
+                .nth(1)
                 .and_then(|r| r.split([',', '}']).next())
                 .and_then(|v| v.trim().parse::<f64>().ok());
-            let png = with_suffix(&prefix, ".png");
-            let depth = with_suffix(&prefix, ".depth.f32");
-            if let (Some(ms), Ok(mut fb)) = (ms, Framebuffer::load(&png, Some(&depth))) {
+            Ok((ms, last))
+        };
+        let (mut lp_ms, mut lp_last) = (None::<f64>, String::new());
+        for _ in 0..a.rounds.max(1) {
+            if use_lp {
+                let (ms, last) = run_lp()?;
+                lp_ms = match (lp_ms, ms) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
+                lp_last = last;
+            }
+            for ((r, fb), p) in runs.iter_mut().zip(&mut points) {
+                let mut t = vec![];
+                for _ in 0..a.frames.max(1) {
+                    let t0 = Instant::now();
+                    r.render(&scene, &camera, fb)?;
+                    t.push(t0.elapsed().as_secs_f64() * 1e3);
+                }
+                p.ms = p.ms.min(median(t));
+            }
+        }
+        for p in &points {
+            eprintln!("  {}: {:.3} ms, {}", p.setting, p.ms, p.err.to_json());
+        }
+        let mut lp_point = None;
+        if use_lp {
+            let png = with_suffix(&lp_prefix, ".png");
+            let depth = with_suffix(&lp_prefix, ".depth.f32");
+            if let (Some(ms), Ok(mut fb)) = (lp_ms, Framebuffer::load(&png, Some(&depth))) {
                 // Coverage from depth (1.0 is the clear), as alpha like tegula's.
                 if let Some(d) = fb.depth.clone() {
                     for (c, d) in fb.color.iter_mut().zip(d) {
@@ -893,10 +919,7 @@ fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
                     err,
                 });
             } else {
-                eprintln!(
-                    "  llvmpipe: no result ({})",
-                    stdout.lines().last().unwrap_or("")
-                );
+                eprintln!("  llvmpipe: no result ({lp_last})");
             }
         }
         type Metric = fn(&tegula::compare::ReferenceError) -> f64;
