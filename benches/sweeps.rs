@@ -33,6 +33,14 @@ fn sweep_chart(title: &str, x: &str, y: &str, log_x: bool, series: Vec<Series>) 
     }
 }
 
+/// The two series of a sweep: tegula's errors and the naive rasterizer's.
+fn tegula_and_naive(t: Vec<(f64, f64)>, n: Vec<(f64, f64)>) -> Vec<Series> {
+    vec![
+        line("tegula", "#1f77b4", t),
+        line("naive float", "#d62728", n),
+    ]
+}
+
 fn line(name: &str, color: &'static str, points: Vec<(f64, f64)>) -> Series {
     Series {
         name: name.into(),
@@ -68,10 +76,7 @@ fn main() {
             "distance from the origin (units)",
             "pixels that change (%)",
             true,
-            vec![
-                line("tegula", "#1f77b4", t),
-                line("naive float", "#d62728", n),
-            ],
+            tegula_and_naive(t, n),
         ),
     );
 
@@ -91,10 +96,7 @@ fn main() {
             "sliver aspect ratio",
             "pixel centres hit 0 or 2+ times (%)",
             true,
-            vec![
-                line("tegula", "#1f77b4", t),
-                line("naive float", "#d62728", n),
-            ],
+            tegula_and_naive(t, n),
         ),
     );
 
@@ -158,10 +160,7 @@ fn main() {
             "position along the walk (0 = outside, 1 = through)",
             "pixels wrong (%)",
             false,
-            vec![
-                line("tegula", "#1f77b4", t),
-                line("naive float", "#d62728", n),
-            ],
+            tegula_and_naive(t, n),
         ),
     );
 }
