@@ -99,12 +99,25 @@ impl TileRaster {
 
     /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
     pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
-        self.draw_each(r, t, id, alpha, |_, _| {});
+        // No per-lane callback: the lane loop would otherwise stay, empty, in the hot loop.
+        self.draw_impl::<false>(r, t, id, alpha, |_, _| {});
     }
 
     /// [`TileRaster::draw`], then `on_pass(x, y)` for every tile-local pixel whose fragment
     /// passed (the forward path shades there).
     pub fn draw_each(
+        &mut self,
+        r: &TileRect,
+        t: &TriSetup,
+        id: u32,
+        alpha: &dyn AlphaTest,
+        on_pass: impl FnMut(usize, usize),
+    ) {
+        self.draw_impl::<true>(r, t, id, alpha, on_pass);
+    }
+
+    #[inline(always)]
+    fn draw_impl<const EACH: bool>(
         &mut self,
         r: &TileRect,
         t: &TriSetup,
@@ -136,7 +149,9 @@ impl TileRaster {
                     if z < *d {
                         *d = z;
                         self.vis[i / LANES].as_array_mut()[i % LANES] = id as i32;
-                        on_pass(x, y);
+                        if EACH {
+                            on_pass(x, y);
+                        }
                     }
                 }
             }
@@ -154,7 +169,9 @@ impl TileRaster {
             let pass_f: f32x8 = bytemuck::cast(pass);
             depth[slot] = pass_f.blend(z, old);
             vis[slot] = pass.blend(id_v, vis[slot]);
-            each_lane(pass, slot, gpr, &mut on_pass);
+            if EACH {
+                each_lane(pass, slot, gpr, &mut on_pass);
+            }
         });
     }
 
