@@ -23,7 +23,8 @@ use crate::setup::{
     FLAG_TRANSPARENT,
 };
 use crate::shade::{
-    shade_sample, shade_tile, tile_depth_range, FrameLights, ShadeParams, TileColor, TileLights,
+    shade_sample, shade_tile, shade_tile_to_target, tile_depth_range, FrameLights, ShadeParams,
+    TileColor, TileLights,
 };
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
@@ -195,6 +196,37 @@ pub struct Renderer {
     verts: Vertices,
     chunks: Vec<ChunkBins>,
     lights: FrameLights,
+    workers: Workers,
+}
+
+/// The tile phase's scratch, one per pool thread, kept across frames so a steady stream of
+/// frames allocates none. A thread holds its own slot's lock only while it runs one tile (which
+/// spawns no rayon work), so the lock is never contended nor re-entered.
+struct Workers {
+    slots: Vec<std::sync::Mutex<Option<TileWorker>>>,
+}
+
+impl Workers {
+    fn new(threads: usize) -> Workers {
+        Workers {
+            slots: (0..threads.max(1))
+                .map(|_| std::sync::Mutex::new(None))
+                .collect(),
+        }
+    }
+
+    /// Runs `f` with the calling pool thread's worker, sized for tiles of `size` pixels.
+    fn with<R>(&self, size: usize, f: impl FnOnce(&mut TileWorker) -> R) -> R {
+        let i = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
+        // A panic in another frame cannot leave a worker half-valid: every tile starts by
+        // clearing what it uses, so a poisoned lock's worker is still good.
+        let mut slot = self.slots[i].lock().unwrap_or_else(|e| e.into_inner());
+        let wk = match slot.as_mut() {
+            Some(wk) if wk.raster.size() == size => wk,
+            _ => slot.insert(TileWorker::new(size)),
+        };
+        f(wk)
+    }
 }
 
 impl std::fmt::Debug for Renderer {
@@ -330,13 +362,14 @@ impl Renderer {
             .thread_name(|i| format!("tegula-{i}"))
             .build()
             .map_err(|e| Error::Internal(format!("thread pool: {e}")))?;
-        let pool = std::sync::Arc::new(pool);
+        let workers = Workers::new(pool.current_num_threads());
         Ok(Renderer {
             opts,
-            pool,
+            pool: std::sync::Arc::new(pool),
             verts: Vertices::default(),
             chunks: Vec::new(),
             lights: FrameLights::default(),
+            workers,
         })
     }
 
@@ -402,9 +435,10 @@ impl Renderer {
             );
             let tiles = split_target(&mut target, &grid);
             let size = grid.tile as usize;
+            let workers = &self.workers;
             tiles
                 .into_par_iter()
-                .for_each_init(|| TileWorker::new(size), |wk, tt| run_tile(wk, tt, &ctx));
+                .for_each(|tt| workers.with(size, |wk| run_tile(wk, tt, &ctx)));
             stats.tile_time = t3.elapsed();
             stats.transparent_cpu_time =
                 Duration::from_nanos(transparent_ns.load(std::sync::atomic::Ordering::Relaxed));
@@ -508,14 +542,14 @@ impl Renderer {
                         let centre = [0.5; 2];
                         if n == 1 {
                             raycast_tile(wk, &rect, scene, bvh, &rays, layout, centre, &mut view);
-                            deferred_shade(wk, &ctx, tt.index);
+                            deferred_shade(wk, &ctx, tt.index, None);
                         } else {
                             let bg = ctx.params.background.map(|b| ctx.params.encoding.decode(b));
                             wk.prepare_accum(size);
                             for k in 0..n * n {
                                 let o = [k % n, k / n].map(|i| (i as f64 + 0.5) / n as f64);
                                 raycast_tile(wk, &rect, scene, bvh, &rays, layout, o, &mut []);
-                                deferred_shade(wk, &ctx, tt.index);
+                                deferred_shade(wk, &ctx, tt.index, None);
                                 accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
                             }
                             // The centre ray last: its depth is the target's.
@@ -927,8 +961,11 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
         return;
     }
     if c.shifts.len() == 1 {
-        draw_tile(wk, c, tile, &rect);
-        resolve(wk, &mut tt, c, None, false);
+        if draw_tile(wk, c, tile, &rect, Some(&mut tt.color)) {
+            resolve_depth(wk, &mut tt, c, None);
+        } else {
+            resolve(wk, &mut tt, c, None, false);
+        }
         return;
     }
     let size = c.grid.tile as usize;
@@ -937,7 +974,7 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     for &shift in c.shifts {
         let tris = c.tris.with_shift(shift);
         let cs = c.with_tris(&tris);
-        draw_tile(wk, &cs, tile, &rect);
+        draw_tile(wk, &cs, tile, &rect, None);
         accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
         let depth: &[f32] = bytemuck::cast_slice(&wk.raster.depth);
         for ((s, n), &d) in wk.depth_sum.iter_mut().zip(&mut wk.depth_n).zip(depth) {
@@ -985,9 +1022,22 @@ fn average(out: &mut TileColor, sum: &TileColor, rect: &TileRect, size: usize, n
     }
 }
 
-/// One sample position's opaque and transparent passes over a tile, into `wk.color`.
-fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
+/// One sample position's opaque and transparent passes over a tile, into `wk.color`; or, given
+/// the tile's target rows and where the tile allows it (deferred, nothing transparent, lit by
+/// the 8-wide directional shader), shaded and encoded straight into them, returning true.
+fn draw_tile(
+    wk: &mut TileWorker,
+    c: &TileCtx<'_>,
+    tile: usize,
+    rect: &TileRect,
+    target: Option<&mut [&mut [[u8; 4]]]>,
+) -> bool {
     let rect = *rect;
+    let transparent = c
+        .tris
+        .chunks
+        .iter()
+        .any(|ch| !ch.transparent_bin(tile).is_empty());
     wk.raster.clear_to(c.far);
     match c.shading {
         Shading::Deferred => {
@@ -1003,7 +1053,10 @@ fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect)
                 }
             }
             wk.gbuf.fill(c.layout, &rect, &wk.raster, c.tris, c.scene);
-            deferred_shade(wk, c, tile);
+            let target = target.filter(|_| !transparent);
+            if deferred_shade(wk, c, tile, target) {
+                return true;
+            }
         }
         Shading::Forward => {
             // Every binned light: the depth range is unknown until the tile is drawn.
@@ -1030,11 +1083,7 @@ fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect)
             }
         }
     }
-    if c.tris
-        .chunks
-        .iter()
-        .any(|ch| !ch.transparent_bin(tile).is_empty())
-    {
+    if transparent {
         let t = Instant::now();
         transparent_pass(wk, c, tile, &rect);
         c.transparent_ns.fetch_add(
@@ -1042,6 +1091,7 @@ fn draw_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect)
             std::sync::atomic::Ordering::Relaxed,
         );
     }
+    false
 }
 
 /// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie
@@ -1098,8 +1148,15 @@ fn shade_fragment(
     [col.x, col.y, col.z, 1.0]
 }
 
-/// Deferred shading of a tile whose raster buffers and g-buffer are filled.
-fn deferred_shade(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize) {
+/// Deferred shading of a tile whose raster buffers and g-buffer are filled, into `wk.color`;
+/// or, given the tile's target rows, encoded straight into them where [`shade_tile_to_target`]
+/// can. True if the colour went to the target.
+fn deferred_shade(
+    wk: &mut TileWorker,
+    c: &TileCtx<'_>,
+    tile: usize,
+    target: Option<&mut [&mut [[u8; 4]]]>,
+) -> bool {
     let rect = c.grid.rect(tile);
     let size = c.grid.tile as usize;
     let (lo, hi) = if c.layout.view_depth && c.lights.has_points() {
@@ -1108,6 +1165,13 @@ fn deferred_shade(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize) {
         (1.0, 0.0)
     };
     wk.lights.build(c.lights, tile, lo, hi, c.cluster);
+    if let Some(rows) = target {
+        if shade_tile_to_target(
+            &c.params, &wk.lights, &rect, &wk.raster, &wk.gbuf, size, rows,
+        ) {
+            return true;
+        }
+    }
     shade_tile(
         &c.params,
         c.lights,
@@ -1118,6 +1182,7 @@ fn deferred_shade(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize) {
         size,
         &mut wk.color,
     );
+    false
 }
 
 /// The forward pass for transparent triangles: sorted back to front by their mean view depth
@@ -1233,6 +1298,13 @@ fn resolve(
             }
         }
     }
+    resolve_depth(wk, tt, c, depth);
+}
+
+/// The depth part of [`resolve`]: the tile's depth (or `depth`, if given) into the target's
+/// depth rows, if it has any.
+fn resolve_depth(wk: &TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>, depth: Option<&[f32]>) {
+    let size = c.grid.tile as usize;
     if let Some(out) = tt.depth.as_mut() {
         let tile_depth: &[f32] = depth.unwrap_or(bytemuck::cast_slice(&wk.raster.depth));
         for (y, row) in out.iter_mut().enumerate() {

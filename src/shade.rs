@@ -15,7 +15,7 @@ use crate::camera::Camera;
 use crate::gbuffer::GBuffer;
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Scene};
-use crate::texture::Encoding;
+use crate::texture::{encode8, Encoding};
 use glam::{Mat4, Vec3};
 
 /// A tile's linear colour, one plane per channel (SoA, so shading and resolve run 8 pixels at a
@@ -465,6 +465,7 @@ pub fn shade_tile(
 /// specular material: 8 pixels at a time. The operations are [`shade_sample`]'s, in its order,
 /// so the result is the same to the bit (forward shading, which uses the scalar code, must
 /// match).
+#[inline(always)]
 fn shade_tile_directional(
     scene: &Scene,
     rect: &TileRect,
@@ -473,20 +474,91 @@ fn shade_tile_directional(
     size: usize,
     out: &mut TileColor,
 ) {
+    directional_groups(scene, rect, raster, g, size, |y, gx, lit| {
+        let i = y * size + gx * 8;
+        match lit {
+            None => {
+                for p in &mut out.planes {
+                    store8(p, i, [0.0; 8]);
+                }
+            }
+            Some((rgb, covered)) => {
+                // Background lanes: colour 0, coverage 0.
+                let keep: wide::f32x8 = bytemuck::cast(covered);
+                for (plane, a) in out.planes.iter_mut().zip(rgb) {
+                    store8(plane, i, (a & keep).to_array());
+                }
+                store8(&mut out.planes[3], i, (wide::f32x8::ONE & keep).to_array());
+            }
+        }
+    });
+}
+
+/// [`shade_tile`] straight into the tile's target rows, encoded: no colour planes in between.
+/// Only for tiles lit by the ambient term and directional lights alone with no specular
+/// material (the 8-wide shader); returns false, writing nothing, for any other tile. The bytes
+/// are those of [`shade_tile`] followed by the resolve.
+#[allow(clippy::too_many_arguments)]
+pub fn shade_tile_to_target(
+    p: &ShadeParams<'_>,
+    tl: &TileLights,
+    rect: &TileRect,
+    raster: &TileRaster,
+    g: &GBuffer,
+    size: usize,
+    rows: &mut [&mut [[u8; 4]]],
+) -> bool {
+    if tl.total() != 0 || !p.specular_free {
+        return false;
+    }
+    let (enc, bg) = (p.encoding, p.background);
+    directional_groups(p.scene, rect, raster, g, size, |y, gx, lit| {
+        let Some(row) = rows.get_mut(y) else {
+            return;
+        };
+        let px = match lit {
+            None => [bg; 8],
+            Some((rgb, covered)) => encode8(enc, rgb, covered, bg),
+        };
+        let x0 = gx * 8;
+        // A whole group as one fixed-size store (a slice copy of run-time length is a memcpy
+        // call per group); the right edge of the image takes what fits.
+        if let Some(dst) = row
+            .get_mut(x0..x0 + 8)
+            .and_then(|d| <&mut [[u8; 4]; 8]>::try_from(d).ok())
+        {
+            *dst = px;
+        } else if let Some(dst) = row.get_mut(x0..) {
+            let n = dst.len().min(8);
+            dst[..n].copy_from_slice(&px[..n]);
+        }
+    });
+    true
+}
+
+/// The 8-wide directional shader over a tile's g-buffer: `f(y, gx, lit)` per 8-pixel group
+/// (row `y`, group `gx`), `lit` = `None` where the whole group is background, else the lit
+/// linear colour and the lane mask of covered pixels (background lanes hold garbage).
+#[inline(always)]
+fn directional_groups(
+    scene: &Scene,
+    rect: &TileRect,
+    raster: &TileRaster,
+    g: &GBuffer,
+    size: usize,
+    mut f: impl FnMut(usize, usize, Option<([wide::f32x8; 3], wide::i32x8)>),
+) {
     use wide::{f32x8, i32x8, CmpEq};
     let layout = g.layout;
     let amb = scene.lights.ambient;
-    let dirs: Vec<([f32x8; 3], [f32x8; 3])> = scene
-        .lights
-        .directional
-        .iter()
-        .map(|d| {
-            (
-                d.direction.to_array().map(f32x8::splat),
-                d.color.to_array().map(f32x8::splat),
-            )
-        })
-        .collect();
+    // Splatted per group rather than collected once: no allocation per tile, and a broadcast
+    // costs next to nothing beside the group's arithmetic.
+    let dirs = scene.lights.directional.iter().map(|d| {
+        (
+            d.direction.to_array().map(f32x8::splat),
+            d.color.to_array().map(f32x8::splat),
+        )
+    });
     let m0 = &scene.materials[0];
     let any_emissive = scene.materials.iter().any(|m| m.emissive != Vec3::ZERO);
     let load = |v: &[f32], i: usize| f32x8::new(v[i..i + 8].try_into().unwrap_or([0.0; 8]));
@@ -497,9 +569,7 @@ fn shade_tile_directional(
             let vis = raster.vis[y * gpr + gx];
             let empty = vis.cmp_eq(i32x8::splat(NO_TRIANGLE as i32));
             if empty.all() {
-                for p in &mut out.planes {
-                    store8(p, i, [0.0; 8]);
-                }
+                f(y, gx, None);
                 continue;
             }
             let n = [
@@ -508,7 +578,7 @@ fn shade_tile_directional(
                 load(&g.normal[2], i),
             ];
             let mut diffuse = amb.to_array().map(f32x8::splat);
-            for (d, c) in &dirs {
+            for (d, c) in dirs.clone() {
                 // `0.max(x)` is `0 < x ? x : 0`: NaN gives 0, as `f32::max` does.
                 let ndl = f32x8::ZERO.max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
                 for k in 0..3 {
@@ -549,12 +619,7 @@ fn shade_tile_directional(
                     albedo[k] = f32x8::new(em.map(|v| v[k])) + albedo[k];
                 }
             }
-            // Background lanes: colour 0, coverage 0.
-            let keep: f32x8 = bytemuck::cast(!empty);
-            for (plane, a) in out.planes.iter_mut().zip(albedo) {
-                store8(plane, i, (a & keep).to_array());
-            }
-            store8(&mut out.planes[3], i, (f32x8::ONE & keep).to_array());
+            f(y, gx, Some((albedo, !empty)));
         }
     }
 }

@@ -78,16 +78,43 @@ impl Encoding {
 pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -> [[u8; 4]; 8] {
     use wide::{f32x8, i32x8, CmpGt};
     let load = |v: &[f32]| f32x8::new(v.try_into().unwrap_or([0.0; 8]));
-    let e = |c: f32x8| {
-        (f32x8::ZERO.max(c).min(f32x8::ONE) * f32x8::splat(255.0) + f32x8::splat(0.5)).trunc_int()
-    };
-    let packed: i32x8 =
-        e(load(r)) | (e(load(g)) << 8) | (e(load(b)) << 16) | i32x8::splat(255 << 24);
     let covered: i32x8 = bytemuck::cast(load(a).cmp_gt(f32x8::ZERO));
-    let out = covered
-        .blend(packed, i32x8::splat(u32::from_le_bytes(bg) as i32))
-        .to_array();
-    out.map(|v| (v as u32).to_le_bytes())
+    encode8(Encoding::Linear, [load(r), load(g), load(b)], covered, bg)
+}
+
+/// [`Encoding::encode`] of 8 pixels: RGBA8 with alpha 255 where `covered` (a lane mask), `bg`
+/// elsewhere. Linear encoding runs 8 lanes at once, with the scalar encoder's bytes.
+#[inline(always)]
+pub fn encode8(
+    enc: Encoding,
+    rgb: [wide::f32x8; 3],
+    covered: wide::i32x8,
+    bg: [u8; 4],
+) -> [[u8; 4]; 8] {
+    use wide::{f32x8, i32x8};
+    let bg32 = u32::from_le_bytes(bg);
+    match enc {
+        Encoding::Linear => {
+            let e = |c: f32x8| {
+                (f32x8::ZERO.max(c).min(f32x8::ONE) * f32x8::splat(255.0) + f32x8::splat(0.5))
+                    .trunc_int()
+            };
+            let [r, g, b] = rgb;
+            let packed: i32x8 = e(r) | (e(g) << 8) | (e(b) << 16) | i32x8::splat(255 << 24);
+            let out = covered.blend(packed, i32x8::splat(bg32 as i32)).to_array();
+            out.map(|v| (v as u32).to_le_bytes())
+        }
+        enc => {
+            let (m, [r, g, b]) = (covered.to_array(), rgb.map(|c| c.to_array()));
+            std::array::from_fn(|l| {
+                if m[l] != 0 {
+                    [enc.encode(r[l]), enc.encode(g[l]), enc.encode(b[l]), 255]
+                } else {
+                    bg
+                }
+            })
+        }
+    }
 }
 
 /// How colour textures are looked up (the render option [`crate::RenderOptions::filter`]).

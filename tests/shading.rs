@@ -46,8 +46,9 @@ fn opaque_scenes() -> Vec<(String, Scene, Camera)> {
 #[test]
 fn forward_equals_deferred_on_opaque_scenes() {
     for (name, s, cam) in opaque_scenes() {
-        let d = render_with(&s, &cam, 320, 200, opts(Shading::Deferred));
-        let f = render_with(&s, &cam, 320, 200, opts(Shading::Forward));
+        // A width that is no multiple of 8: the right edge's 8-pixel groups are cut.
+        let d = render_with(&s, &cam, 317, 203, opts(Shading::Deferred));
+        let f = render_with(&s, &cam, 317, 203, opts(Shading::Forward));
         let differ = d.color.iter().zip(&f.color).filter(|(a, b)| a != b).count();
         assert_eq!(differ, 0, "{name}: {differ} pixels differ");
         assert!(d.depth == f.depth, "{name}: depth");
