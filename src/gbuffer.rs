@@ -18,9 +18,9 @@ use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Normals, Scene};
 use crate::setup::TriAttr;
 use crate::shade::Sample;
+use crate::simd::{F8, I8};
 use crate::texture::{sample_bilinear, sample_mip, sample_nearest, Filter};
 use glam::{Vec2, Vec3};
-use wide::CmpEq;
 
 /// Which optional channels a frame's g-buffer has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -135,6 +135,19 @@ impl GBuffer {
         tris: &FrameTris<'_>,
         scene: &Scene,
     ) {
+        self.fill_v::<wide::f32x8>(layout, rect, raster, tris, scene);
+    }
+
+    /// [`GBuffer::fill`] in the lanes `F` (the dispatcher's choice, see `simd.rs`).
+    #[inline(always)]
+    pub(crate) fn fill_v<F: F8>(
+        &mut self,
+        layout: GBufferLayout,
+        rect: &TileRect,
+        raster: &TileRaster,
+        tris: &FrameTris<'_>,
+        scene: &Scene,
+    ) {
         self.prepare(layout);
         let s = self.size;
         // Flat normals and no channel that varies across a triangle: every pixel of a triangle
@@ -152,7 +165,8 @@ impl GBuffer {
                 let ids = group.to_array();
                 let first = ids[0] as u32;
                 // Eight pixels of one triangle (or none): skip, or eight-wide stores when flat.
-                if group.cmp_eq(wide::i32x8::splat(ids[0])).all() && gx * 8 + 8 <= rect.w as usize {
+                let same = F::I::from_wide(group).cmp_eq(F::I::splat(ids[0])).all();
+                if same && gx * 8 + 8 <= rect.w as usize {
                     if first == NO_TRIANGLE {
                         continue;
                     }
@@ -178,7 +192,7 @@ impl GBuffer {
                         cached = None;
                     }
                     if let Some((a, d)) = &attr {
-                        self.write8(
+                        self.write8::<F>(
                             y * s + gx * 8,
                             a,
                             d,
@@ -220,31 +234,33 @@ impl GBuffer {
     /// [`TriAttr::weights`] and [`TriData::sample`] 8 at a time, with their operations in their
     /// order, so every value equals the scalar one (the forward path, which is scalar, must
     /// match the deferred one to the bit).
-    #[inline]
-    fn write8(&mut self, i: usize, a: &TriAttr, d: &TriData<'_>, px0: i32, py: i32) {
+    #[inline(always)]
+    fn write8<F: F8>(&mut self, i: usize, a: &TriAttr, d: &TriData<'_>, px0: i32, py: i32) {
         use crate::shade::store8;
-        use wide::{f32x8, i32x8, CmpGt};
         let layout = self.layout;
-        let splat = f32x8::splat;
-        let fx = f32x8::from_i32x8(i32x8::splat(px0) + i32x8::new([0, 1, 2, 3, 4, 5, 6, 7]))
-            - splat(a.x_ref);
+        let splat = F::splat;
+        let one = F::splat(1.0);
+        let fx =
+            F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7])) - splat(a.x_ref);
         let fy = py as f32 - a.y_ref;
         let eval = |p: &crate::setup::Plane| (splat(p.c) + splat(p.dx) * fx) + splat(p.dy * fy);
-        let w = f32x8::ONE / eval(&a.w);
+        let w = one / eval(&a.w);
         let b1 = eval(&a.b1) * w;
         let b2 = eval(&a.b2) * w;
-        let b0 = (f32x8::ONE - b1) - b2;
+        let b0 = (one - b1) - b2;
         let n = d.normals;
-        let mut v =
-            [0, 1, 2].map(|k| (splat(n[0][k]) * b0 + splat(n[1][k]) * b1) + splat(n[2][k]) * b2);
-        if !d.smooth {
-            v = [0, 1, 2].map(|k| splat(n[0][k]));
-        }
-        let rcp = f32x8::ONE / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
-        let ok = rcp.is_finite() & rcp.cmp_gt(f32x8::ZERO);
-        for (plane, vk) in self.normal.iter_mut().zip(v) {
-            store8(plane, i, ok.blend(vk * rcp, f32x8::ZERO).to_array());
-        }
+        let lerp = |k: usize| (splat(n[0][k]) * b0 + splat(n[1][k]) * b1) + splat(n[2][k]) * b2;
+        let v = if d.smooth {
+            [lerp(0), lerp(1), lerp(2)]
+        } else {
+            [splat(n[0][0]), splat(n[0][1]), splat(n[0][2])]
+        };
+        let rcp = one / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
+        let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+        let [n0, n1, n2] = &mut self.normal;
+        store8(n0, i, ok.blend(v[0] * rcp, F::splat(0.0)).to_array());
+        store8(n1, i, ok.blend(v[1] * rcp, F::splat(0.0)).to_array());
+        store8(n2, i, ok.blend(v[2] * rcp, F::splat(0.0)).to_array());
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
                 m.fill(d.material as u16);

@@ -63,6 +63,7 @@ pub mod raycast;
 pub mod scene;
 pub mod setup;
 pub mod shade;
+pub mod simd;
 pub mod target;
 pub mod texture;
 pub mod vertex;

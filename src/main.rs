@@ -161,6 +161,10 @@ struct Common {
     /// Every g-buffer channel whatever the scene needs (to measure the scene-driven layout).
     #[arg(long)]
     full_gbuffer: bool,
+    /// Tile kernels: auto (AVX2 where the CPU has it, chosen at run time) or baseline (the
+    /// build's compile-time SIMD, to measure dispatch). Same image either way.
+    #[arg(long, default_value = "auto", value_parser = parse_simd)]
+    simd: tegula::simd::Simd,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -265,6 +269,10 @@ fn parse_depth(s: &str) -> Result<tegula::DepthFormat, String> {
         .ok_or_else(|| format!("depth format `{s}`: use d16, d24, d32f or d32f-rev"))
 }
 
+fn parse_simd(s: &str) -> Result<tegula::simd::Simd, String> {
+    tegula::simd::Simd::parse(s).ok_or_else(|| format!("simd `{s}`: use auto or baseline"))
+}
+
 fn parse_filter(s: &str) -> Result<tegula::Filter, String> {
     tegula::Filter::parse(s).ok_or_else(|| format!("filter `{s}`: use nearest, bilinear or mip"))
 }
@@ -322,6 +330,7 @@ fn options(c: &Common, encoding: Encoding) -> RenderOptions {
         samples: c.samples,
         filter: c.filter,
         full_gbuffer: c.full_gbuffer,
+        simd: c.simd,
         ..RenderOptions::default()
     }
 }
@@ -557,7 +566,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         "tegula"
     };
     println!(
-        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"transparent_cpu_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"clipped\":{},\"no_samples\":{},\"gbuffer_bytes_per_px\":{},\"peak_rss_mb\":{:.1}}}",
+        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"transparent_cpu_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"clipped\":{},\"no_samples\":{},\"gbuffer_bytes_per_px\":{},\"simd\":\"{}\",\"peak_rss_mb\":{:.1}}}",
         fb.width,
         fb.height,
         a.frames,
@@ -574,6 +583,11 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stats.last().map_or(0, |s| s.front.clipped),
         stats.last().map_or(0, |s| s.front.no_samples),
         stats.last().map_or(0, |s| s.gbuffer_bytes_per_pixel),
+        if a.common.simd.uses_avx2() {
+            "avx2"
+        } else {
+            "baseline"
+        },
         peak_rss_mb(),
     );
     Ok(())

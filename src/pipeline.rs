@@ -26,6 +26,7 @@ use crate::shade::{
     shade_sample, shade_tile, shade_tile_to_target, tile_depth_range, FrameLights, ShadeParams,
     TileColor, TileLights,
 };
+use crate::simd::F8;
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
 use crate::vertex::{transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE};
@@ -72,6 +73,9 @@ pub struct RenderOptions {
     /// Give the g-buffer every channel whatever the scene needs (off by default): only to
     /// measure what the scene-driven layout saves. Never changes the image.
     pub full_gbuffer: bool,
+    /// Which instance of the tile kernels runs: the CPU's widest by default (AVX2 where it has
+    /// it, chosen at run time), or `wide`'s compile-time baseline. Never changes the image.
+    pub simd: crate::simd::Simd,
 }
 
 /// D3D's standard 4× pattern (rotated grid), in 1/16 pixel from the pixel centre.
@@ -105,6 +109,7 @@ impl Default for RenderOptions {
             samples: 1,
             filter: crate::texture::Filter::Bilinear,
             full_gbuffer: false,
+            simd: crate::simd::Simd::Auto,
         }
     }
 }
@@ -297,6 +302,8 @@ struct TileCtx<'a> {
     far: f32,
     /// Nanoseconds spent in the transparent pass, summed over tiles.
     transparent_ns: &'a std::sync::atomic::AtomicU64,
+    /// Run the AVX2 instance of the tile kernels (the CPU has it and the options allow it).
+    avx2: bool,
 }
 
 impl<'a> TileCtx<'a> {
@@ -324,6 +331,7 @@ impl<'a> TileCtx<'a> {
             shifts,
             far: tris.vp.depth.clear_value(),
             transparent_ns,
+            avx2: opts.simd.uses_avx2(),
         }
     }
 
@@ -542,14 +550,14 @@ impl Renderer {
                         let centre = [0.5; 2];
                         if n == 1 {
                             raycast_tile(wk, &rect, scene, bvh, &rays, layout, centre, &mut view);
-                            deferred_shade(wk, &ctx, tt.index, None);
+                            deferred_shade::<wide::f32x8>(wk, &ctx, tt.index, None);
                         } else {
                             let bg = ctx.params.background.map(|b| ctx.params.encoding.decode(b));
                             wk.prepare_accum(size);
                             for k in 0..n * n {
                                 let o = [k % n, k / n].map(|i| (i as f64 + 0.5) / n as f64);
                                 raycast_tile(wk, &rect, scene, bvh, &rays, layout, o, &mut []);
-                                deferred_shade(wk, &ctx, tt.index, None);
+                                deferred_shade::<wide::f32x8>(wk, &ctx, tt.index, None);
                                 accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
                             }
                             // The centre ray last: its depth is the target's.
@@ -941,7 +949,31 @@ fn front_end(
 
 /// The tile phase of one tile: per sample position the opaque pass (deferred or forward) and
 /// the transparent pass, then the resolve.
-fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
+fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
+    #[cfg(target_arch = "x86_64")]
+    if c.avx2 {
+        // SAFETY: `c.avx2` is only true where `has_avx2()` found the CPU to have AVX2, all
+        // `run_tile_avx2` needs.
+        unsafe { run_tile_avx2(wk, tt, c) };
+        return;
+    }
+    run_tile_v::<wide::f32x8>(wk, tt, c)
+}
+
+/// [`run_tile`] with the AVX2 lanes: the whole tile phase is inlined into this one function,
+/// so all of it is compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
+    run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
+}
+
+/// [`run_tile`] in the lanes `F`.
+#[inline(always)]
+fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     let tile = tt.index;
     let rect = c.grid.rect(tile);
     // Nothing binned here: the background, written straight to the target.
@@ -961,7 +993,7 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
         return;
     }
     if c.shifts.len() == 1 {
-        if draw_tile(wk, c, tile, &rect, Some(&mut tt.color)) {
+        if draw_tile::<F>(wk, c, tile, &rect, Some(&mut tt.color)) {
             resolve_depth(wk, &mut tt, c, None);
         } else {
             resolve(wk, &mut tt, c, None, false);
@@ -974,7 +1006,7 @@ fn run_tile(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     for &shift in c.shifts {
         let tris = c.tris.with_shift(shift);
         let cs = c.with_tris(&tris);
-        draw_tile(wk, &cs, tile, &rect, None);
+        draw_tile::<F>(wk, &cs, tile, &rect, None);
         accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
         let depth: &[f32] = bytemuck::cast_slice(&wk.raster.depth);
         for ((s, n), &d) in wk.depth_sum.iter_mut().zip(&mut wk.depth_n).zip(depth) {
@@ -1025,7 +1057,8 @@ fn average(out: &mut TileColor, sum: &TileColor, rect: &TileRect, size: usize, n
 /// One sample position's opaque and transparent passes over a tile, into `wk.color`; or, given
 /// the tile's target rows and where the tile allows it (deferred, nothing transparent, lit by
 /// the 8-wide directional shader), shaded and encoded straight into them, returning true.
-fn draw_tile(
+#[inline(always)]
+fn draw_tile<F: F8>(
     wk: &mut TileWorker,
     c: &TileCtx<'_>,
     tile: usize,
@@ -1048,13 +1081,14 @@ fn draw_tile(
                         c.tris.prefetch(ci, ahead);
                     }
                     if let Some((t, id)) = c.tris.setup(ci, r) {
-                        wk.raster.draw(&rect, &t, id, c.tris);
+                        wk.raster.draw_v::<F>(&rect, &t, id, c.tris);
                     }
                 }
             }
-            wk.gbuf.fill(c.layout, &rect, &wk.raster, c.tris, c.scene);
+            wk.gbuf
+                .fill_v::<F>(c.layout, &rect, &wk.raster, c.tris, c.scene);
             let target = target.filter(|_| !transparent);
-            if deferred_shade(wk, c, tile, target) {
+            if deferred_shade::<F>(wk, c, tile, target) {
                 return true;
             }
         }
@@ -1151,7 +1185,8 @@ fn shade_fragment(
 /// Deferred shading of a tile whose raster buffers and g-buffer are filled, into `wk.color`;
 /// or, given the tile's target rows, encoded straight into them where [`shade_tile_to_target`]
 /// can. True if the colour went to the target.
-fn deferred_shade(
+#[inline(always)]
+fn deferred_shade<F: F8>(
     wk: &mut TileWorker,
     c: &TileCtx<'_>,
     tile: usize,
@@ -1166,7 +1201,7 @@ fn deferred_shade(
     };
     wk.lights.build(c.lights, tile, lo, hi, c.cluster);
     if let Some(rows) = target {
-        if shade_tile_to_target(
+        if shade_tile_to_target::<F>(
             &c.params, &wk.lights, &rect, &wk.raster, &wk.gbuf, size, rows,
         ) {
             return true;

@@ -14,14 +14,15 @@
 
 use crate::binning::TileRect;
 use crate::setup::{TriSetup, FLAG_ALPHA_TEST, FLAG_UNORM_DEPTH};
-use wide::{f32x8, i32x8, CmpGt, CmpLt};
+use crate::simd::{F8, I8};
+use wide::{f32x8, i32x8};
 
 /// Lanes per SIMD step (pixels of one row of a block).
 pub const LANES: usize = 8;
 /// Visibility id of a pixel no triangle covers.
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
-const LANE_I: i32x8 = i32x8::new([0, 1, 2, 3, 4, 5, 6, 7]);
+const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 
 /// A tile's depth and visibility buffers, `size × size`, row-major, 8 pixels per SIMD group.
 #[derive(Clone, Debug)]
@@ -99,8 +100,20 @@ impl TileRaster {
 
     /// Draws one triangle into the tile: coverage, depth test `LESS`, depth and id write.
     pub fn draw(&mut self, r: &TileRect, t: &TriSetup, id: u32, alpha: &dyn AlphaTest) {
+        self.draw_v::<f32x8>(r, t, id, alpha);
+    }
+
+    /// [`TileRaster::draw`] in the lanes `F` (the dispatcher's choice, see `simd.rs`).
+    #[inline(always)]
+    pub(crate) fn draw_v<F: F8>(
+        &mut self,
+        r: &TileRect,
+        t: &TriSetup,
+        id: u32,
+        alpha: &dyn AlphaTest,
+    ) {
         // No per-lane callback: the lane loop would otherwise stay, empty, in the hot loop.
-        self.draw_impl::<false>(r, t, id, alpha, |_, _| {});
+        self.draw_impl::<F, false>(r, t, id, alpha, |_, _| {});
     }
 
     /// [`TileRaster::draw`], then `on_pass(x, y)` for every tile-local pixel whose fragment
@@ -113,11 +126,11 @@ impl TileRaster {
         alpha: &dyn AlphaTest,
         on_pass: impl FnMut(usize, usize),
     ) {
-        self.draw_impl::<true>(r, t, id, alpha, on_pass);
+        self.draw_impl::<f32x8, true>(r, t, id, alpha, on_pass);
     }
 
     #[inline(always)]
-    fn draw_impl<const EACH: bool>(
+    fn draw_impl<F: F8, const EACH: bool>(
         &mut self,
         r: &TileRect,
         t: &TriSetup,
@@ -157,22 +170,32 @@ impl TileRaster {
             }
             return;
         }
-        let id_v = i32x8::splat(id as i32);
         let gpr = self.size / LANES;
-        let (depth, vis) = (&mut self.depth, &mut self.vis);
-        walk(r, t, clipped, gpr, |slot, px0, py, cov, z| {
-            let old = depth[slot];
-            let pass = depth_pass(z, old, cov, t, id, px0, py, alpha);
-            if pass.none() {
-                return;
-            }
-            let pass_f: f32x8 = bytemuck::cast(pass);
-            depth[slot] = pass_f.blend(z, old);
-            vis[slot] = pass.blend(id_v, vis[slot]);
-            if EACH {
-                each_lane(pass, slot, gpr, &mut on_pass);
-            }
-        });
+        let mut write = DepthWrite::<F> {
+            depth: &mut self.depth,
+            vis: &mut self.vis,
+            id_v: F::I::splat(id as i32),
+            t,
+            id,
+            alpha,
+        };
+        if EACH {
+            walk::<F>(
+                r,
+                t,
+                clipped,
+                gpr,
+                &mut ByClosure(|slot, px0, py, cov, z| {
+                    if let Some(pass) = write.write(slot, px0, py, cov, z) {
+                        each_lane(pass, slot, gpr, &mut on_pass);
+                    }
+                }),
+            );
+        } else {
+            // A struct, not a closure: its `#[inline(always)]` method is what keeps the AVX2
+            // instance inlined into its `#[target_feature]` entry point.
+            walk::<F>(r, t, clipped, gpr, &mut write);
+        }
     }
 
     /// Depth-tests a triangle against the tile without writing anything, calling `on_pass(x, y,
@@ -192,7 +215,7 @@ impl TileRaster {
             return;
         };
         let gpr = self.size / LANES;
-        walk(r, t, clipped, gpr, |slot, px0, py, cov, z| {
+        let mut rows = ByClosure(|slot, px0, py, cov, z: f32x8| {
             let pass = depth_pass(z, self.depth[slot], cov, t, id, px0, py, alpha);
             if pass.none() {
                 return;
@@ -200,24 +223,76 @@ impl TileRaster {
             let zs = z.to_array();
             each_lane(pass, slot, gpr, &mut |x, y| on_pass(x, y, zs[x % LANES]));
         });
+        walk::<f32x8>(r, t, clipped, gpr, &mut rows);
+    }
+}
+
+/// What [`walk`] calls for every 8-pixel row group with coverage: `(slot, px0, py, coverage
+/// mask, depth)`, `slot` the group's index in the tile buffers, `(px0, py)` its first pixel.
+trait Rows<F: F8> {
+    fn row(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F);
+}
+
+/// A closure as [`Rows`] (the `wide` instance's callers; see [`DepthWrite`] for why the
+/// dispatched one is a struct).
+struct ByClosure<C>(C);
+
+impl<F: F8, C: FnMut(usize, i32, i32, F::I, F)> Rows<F> for ByClosure<C> {
+    #[inline(always)]
+    fn row(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F) {
+        (self.0)(slot, px0, py, cov, z)
+    }
+}
+
+/// The depth test `LESS` and the depth and id writes of one triangle.
+struct DepthWrite<'a, F: F8> {
+    depth: &'a mut [f32x8],
+    vis: &'a mut [i32x8],
+    id_v: F::I,
+    t: &'a TriSetup,
+    id: u32,
+    alpha: &'a dyn AlphaTest,
+}
+
+impl<F: F8> DepthWrite<'_, F> {
+    /// Tests and writes one group; the lanes that passed, if any.
+    #[inline(always)]
+    fn write(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F) -> Option<F::I> {
+        let (Some(d), Some(v)) = (self.depth.get_mut(slot), self.vis.get_mut(slot)) else {
+            return None;
+        };
+        let old = F::from_wide(*d);
+        let pass = depth_pass(z, old, cov, self.t, self.id, px0, py, self.alpha);
+        if pass.none() {
+            return None;
+        }
+        *d = pass.to_bits().blend(z, old).to_wide();
+        *v = pass.blend(self.id_v, F::I::from_wide(*v)).to_wide();
+        Some(pass)
+    }
+}
+
+impl<F: F8> Rows<F> for DepthWrite<'_, F> {
+    #[inline(always)]
+    fn row(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F) {
+        self.write(slot, px0, py, cov, z);
     }
 }
 
 /// Lanes that are covered, in front (`LESS`), and kept by the alpha test.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn depth_pass(
-    z: f32x8,
-    old: f32x8,
-    cov: i32x8,
+fn depth_pass<F: F8>(
+    z: F,
+    old: F,
+    cov: F::I,
     t: &TriSetup,
     id: u32,
     px0: i32,
     py: i32,
     alpha: &dyn AlphaTest,
-) -> i32x8 {
-    let mut pass: i32x8 = bytemuck::cast(z.cmp_lt(old));
-    pass &= cov;
+) -> F::I {
+    let mut pass = z.cmp_lt(old).to_bits() & cov;
     if t.flags & FLAG_ALPHA_TEST != 0 && pass.any() {
         let mut m = pass.to_array();
         for (l, lane) in m.iter_mut().enumerate() {
@@ -225,15 +300,15 @@ fn depth_pass(
                 *lane = 0;
             }
         }
-        pass = i32x8::new(m);
+        pass = F::I::new(m);
     }
     pass
 }
 
 /// Calls `f(x, y)` with the tile-local position of every set lane of group `slot`.
 #[inline(always)]
-fn each_lane(pass: i32x8, slot: usize, gpr: usize, f: &mut impl FnMut(usize, usize)) {
-    let mut bits = pass.move_mask() as u32;
+fn each_lane<I: I8>(pass: I, slot: usize, gpr: usize, f: &mut impl FnMut(usize, usize)) {
+    let mut bits = pass.move_mask();
     let (y, x0) = (slot / gpr, (slot % gpr) * LANES);
     while bits != 0 {
         let l = bits.trailing_zeros() as usize;
@@ -252,12 +327,13 @@ pub fn count_coverage(r: &TileRect, t: &TriSetup, size: usize, counts: &mut [u32
     let Some(clipped) = clip_box(r, t) else {
         return;
     };
-    walk(r, t, clipped, size / LANES, |slot, _, _, cov, _| {
+    let mut rows = ByClosure(|slot, _, _, cov: i32x8, _| {
         let base = slot * LANES;
         for (l, &c) in cov.to_array().iter().enumerate() {
             counts[base + l] += (c != 0) as u32;
         }
     });
+    walk::<f32x8>(r, t, clipped, size / LANES, &mut rows);
 }
 
 /// Marks the tile-local pixels where triangle `t` (visibility id `id`) makes the result depend
@@ -332,17 +408,10 @@ fn clip_box(r: &TileRect, t: &TriSetup) -> Option<[i32; 4]> {
     (b[0] <= b[2] && b[1] <= b[3]).then_some(b)
 }
 
-/// Visits every 8-pixel row group of the triangle's box within the tile that has coverage:
-/// `f(slot, px0, py, coverage mask, depth)` with `slot` the group's index in a tile buffer of
-/// `gpr` groups per row, `(px0, py)` the group's first pixel.
+/// Visits every 8-pixel row group of the triangle's box within the tile that has coverage
+/// ([`Rows::row`]), the tile buffers having `gpr` groups per row.
 #[inline(always)]
-fn walk(
-    r: &TileRect,
-    t: &TriSetup,
-    clipped: [i32; 4],
-    gpr: usize,
-    mut f: impl FnMut(usize, i32, i32, i32x8, f32x8),
-) {
+fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mut impl Rows<F>) {
     let [bx0, by0, bx1, by1] = clipped;
     // Edges relative to (bx0, by0); trivially accepted edges become "always 0".
     let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
@@ -361,15 +430,20 @@ fn walk(
             b[k] = t.b[k];
         }
     }
-    let lane_a = [0, 1, 2].map(|k| LANE_I * i32x8::splat(a[k]));
+    let lane_i = F::I::new(LANE_I);
+    let lane_a = [
+        lane_i * F::I::splat(a[0]),
+        lane_i * F::I::splat(a[1]),
+        lane_i * F::I::splat(a[2]),
+    ];
     // 8×8 blocks in tile-local coordinates, aligned to the tile.
     let lx0 = (bx0 - r.x0) & !7;
     let ly0 = (by0 - r.y0) & !7;
     let (lx1, ly1) = (bx1 - r.x0, by1 - r.y0);
-    let zmin = f32x8::splat(t.zmin);
-    let zmax = f32x8::splat(t.zmax);
-    let zc = f32x8::splat(t.z.c);
-    let zdx = f32x8::splat(t.z.dx);
+    let zmin = F::splat(t.zmin);
+    let zmax = F::splat(t.zmax);
+    let zc = F::splat(t.z.c);
+    let zdx = F::splat(t.z.dx);
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
     let mut by = ly0;
     while by <= ly1 {
@@ -394,9 +468,9 @@ fn walk(
             if !out {
                 // Lanes inside the triangle's box (the block may overhang it).
                 let px0 = r.x0 + bx;
-                let px = i32x8::splat(px0) + LANE_I;
-                let in_box = px.cmp_gt(i32x8::splat(bx0 - 1)) & px.cmp_lt(i32x8::splat(bx1 + 1));
-                let fx = f32x8::from_i32x8(px) - f32x8::splat(t.x_ref);
+                let px = F::I::splat(px0) + lane_i;
+                let in_box = px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1));
+                let fx = F::from_i32(px) - F::splat(t.x_ref);
                 let zrow = zc + zdx * fx;
                 let g = (bx as usize) / LANES;
                 for row in row0..=row1 {
@@ -404,22 +478,22 @@ fn walk(
                         in_box
                     } else {
                         let dr = row - by;
-                        let e0 = i32x8::splat(e_blk[0] + b[0] * dr) + lane_a[0];
-                        let e1 = i32x8::splat(e_blk[1] + b[1] * dr) + lane_a[1];
-                        let e2 = i32x8::splat(e_blk[2] + b[2] * dr) + lane_a[2];
+                        let e0 = F::I::splat(e_blk[0] + b[0] * dr) + lane_a[0];
+                        let e1 = F::I::splat(e_blk[1] + b[1] * dr) + lane_a[1];
+                        let e2 = F::I::splat(e_blk[2] + b[2] * dr) + lane_a[2];
                         // All three >= 0 exactly when their OR has no sign bit.
-                        (e0 | e1 | e2).cmp_gt(i32x8::splat(-1)) & in_box
+                        (e0 | e1 | e2).cmp_gt(F::I::splat(-1)) & in_box
                     };
                     if cov.none() {
                         continue;
                     }
                     let py = r.y0 + row;
                     let fy = py as f32 - t.y_ref;
-                    let mut z = (zrow + f32x8::splat(t.z.dy * fy)).max(zmin).min(zmax);
+                    let mut z = (zrow + F::splat(t.z.dy * fy)).max(zmin).min(zmax);
                     if unorm {
                         z = z.round();
                     }
-                    f(row as usize * gpr + g, px0, py, cov, z);
+                    f.row(row as usize * gpr + g, px0, py, cov, z);
                 }
             }
             bx += 8;

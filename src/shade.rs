@@ -15,6 +15,7 @@ use crate::camera::Camera;
 use crate::gbuffer::GBuffer;
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Scene};
+use crate::simd::{F8, I8};
 use crate::texture::{encode8, Encoding};
 use glam::{Mat4, Vec3};
 
@@ -474,51 +475,62 @@ fn shade_tile_directional(
     size: usize,
     out: &mut TileColor,
 ) {
-    directional_groups(scene, rect, raster, g, size, |y, gx, lit| {
-        let i = y * size + gx * 8;
+    directional_groups::<wide::f32x8>(scene, rect, raster, g, size, &mut PlaneSink { out, size });
+}
+
+/// What [`directional_groups`] hands each 8-pixel group (row `y`, group `gx`) to: `None`
+/// where the whole group is background, else the lit linear colour and the lane mask of
+/// covered pixels (background lanes hold garbage). A trait with `#[inline(always)]` methods
+/// rather than a closure, so the AVX2 instance stays inlined into its entry point.
+trait GroupSink<F: F8> {
+    fn group(&mut self, y: usize, gx: usize, lit: Option<([F; 3], F::I)>);
+}
+
+/// Into the tile's colour planes (coverage in the fourth).
+struct PlaneSink<'a> {
+    out: &'a mut TileColor,
+    size: usize,
+}
+
+impl<F: F8> GroupSink<F> for PlaneSink<'_> {
+    #[inline(always)]
+    fn group(&mut self, y: usize, gx: usize, lit: Option<([F; 3], F::I)>) {
+        let i = y * self.size + gx * 8;
         match lit {
             None => {
-                for p in &mut out.planes {
+                for p in &mut self.out.planes {
                     store8(p, i, [0.0; 8]);
                 }
             }
             Some((rgb, covered)) => {
                 // Background lanes: colour 0, coverage 0.
-                let keep: wide::f32x8 = bytemuck::cast(covered);
-                for (plane, a) in out.planes.iter_mut().zip(rgb) {
-                    store8(plane, i, (a & keep).to_array());
-                }
-                store8(&mut out.planes[3], i, (wide::f32x8::ONE & keep).to_array());
+                let keep = covered.to_bits();
+                let [p0, p1, p2, p3] = &mut self.out.planes;
+                store8(p0, i, (rgb[0] & keep).to_array());
+                store8(p1, i, (rgb[1] & keep).to_array());
+                store8(p2, i, (rgb[2] & keep).to_array());
+                store8(p3, i, (F::splat(1.0) & keep).to_array());
             }
         }
-    });
+    }
 }
 
-/// [`shade_tile`] straight into the tile's target rows, encoded: no colour planes in between.
-/// Only for tiles lit by the ambient term and directional lights alone with no specular
-/// material (the 8-wide shader); returns false, writing nothing, for any other tile. The bytes
-/// are those of [`shade_tile`] followed by the resolve.
-#[allow(clippy::too_many_arguments)]
-pub fn shade_tile_to_target(
-    p: &ShadeParams<'_>,
-    tl: &TileLights,
-    rect: &TileRect,
-    raster: &TileRaster,
-    g: &GBuffer,
-    size: usize,
-    rows: &mut [&mut [[u8; 4]]],
-) -> bool {
-    if tl.total() != 0 || !p.specular_free {
-        return false;
-    }
-    let (enc, bg) = (p.encoding, p.background);
-    directional_groups(p.scene, rect, raster, g, size, |y, gx, lit| {
-        let Some(row) = rows.get_mut(y) else {
+/// Encoded into the tile's target rows.
+struct TargetSink<'a, 'b> {
+    rows: &'a mut [&'b mut [[u8; 4]]],
+    enc: Encoding,
+    bg: [u8; 4],
+}
+
+impl<F: F8> GroupSink<F> for TargetSink<'_, '_> {
+    #[inline(always)]
+    fn group(&mut self, y: usize, gx: usize, lit: Option<([F; 3], F::I)>) {
+        let Some(row) = self.rows.get_mut(y) else {
             return;
         };
         let px = match lit {
-            None => [bg; 8],
-            Some((rgb, covered)) => encode8(enc, rgb, covered, bg),
+            None => [self.bg; 8],
+            Some((rgb, covered)) => encode8(self.enc, rgb, covered, self.bg),
         };
         let x0 = gx * 8;
         // A whole group as one fixed-size store (a slice copy of run-time length is a memcpy
@@ -532,44 +544,68 @@ pub fn shade_tile_to_target(
             let n = dst.len().min(8);
             dst[..n].copy_from_slice(&px[..n]);
         }
-    });
+    }
+}
+
+/// [`shade_tile`] straight into the tile's target rows, encoded: no colour planes in between.
+/// Only for tiles lit by the ambient term and directional lights alone with no specular
+/// material (the 8-wide shader); returns false, writing nothing, for any other tile. The bytes
+/// are those of [`shade_tile`] followed by the resolve.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn shade_tile_to_target<F: F8>(
+    p: &ShadeParams<'_>,
+    tl: &TileLights,
+    rect: &TileRect,
+    raster: &TileRaster,
+    g: &GBuffer,
+    size: usize,
+    rows: &mut [&mut [[u8; 4]]],
+) -> bool {
+    if tl.total() != 0 || !p.specular_free {
+        return false;
+    }
+    let mut sink = TargetSink {
+        rows,
+        enc: p.encoding,
+        bg: p.background,
+    };
+    directional_groups::<F>(p.scene, rect, raster, g, size, &mut sink);
     true
 }
 
-/// The 8-wide directional shader over a tile's g-buffer: `f(y, gx, lit)` per 8-pixel group
-/// (row `y`, group `gx`), `lit` = `None` where the whole group is background, else the lit
-/// linear colour and the lane mask of covered pixels (background lanes hold garbage).
+/// A vector in every lane, one `F` per component.
 #[inline(always)]
-fn directional_groups(
+fn splat3<F: F8>(v: Vec3) -> [F; 3] {
+    [F::splat(v.x), F::splat(v.y), F::splat(v.z)]
+}
+
+/// The 8-wide directional shader over a tile's g-buffer, each group to `sink`.
+#[inline(always)]
+fn directional_groups<F: F8>(
     scene: &Scene,
     rect: &TileRect,
     raster: &TileRaster,
     g: &GBuffer,
     size: usize,
-    mut f: impl FnMut(usize, usize, Option<([wide::f32x8; 3], wide::i32x8)>),
+    sink: &mut impl GroupSink<F>,
 ) {
-    use wide::{f32x8, i32x8, CmpEq};
     let layout = g.layout;
     let amb = scene.lights.ambient;
     // Splatted per group rather than collected once: no allocation per tile, and a broadcast
     // costs next to nothing beside the group's arithmetic.
-    let dirs = scene.lights.directional.iter().map(|d| {
-        (
-            d.direction.to_array().map(f32x8::splat),
-            d.color.to_array().map(f32x8::splat),
-        )
-    });
+    let dirs = &scene.lights.directional;
     let m0 = &scene.materials[0];
     let any_emissive = scene.materials.iter().any(|m| m.emissive != Vec3::ZERO);
-    let load = |v: &[f32], i: usize| f32x8::new(v[i..i + 8].try_into().unwrap_or([0.0; 8]));
+    let load = |v: &[f32], i: usize| F::new(v[i..i + 8].try_into().unwrap_or([0.0; 8]));
     let gpr = size / crate::raster::LANES;
     for y in 0..rect.h as usize {
         for gx in 0..(rect.w as usize).div_ceil(8) {
             let i = y * size + gx * 8;
-            let vis = raster.vis[y * gpr + gx];
-            let empty = vis.cmp_eq(i32x8::splat(NO_TRIANGLE as i32));
+            let vis = F::I::from_wide(raster.vis[y * gpr + gx]);
+            let empty = vis.cmp_eq(F::I::splat(NO_TRIANGLE as i32));
             if empty.all() {
-                f(y, gx, None);
+                sink.group(y, gx, None);
                 continue;
             }
             let n = [
@@ -577,12 +613,13 @@ fn directional_groups(
                 load(&g.normal[1], i),
                 load(&g.normal[2], i),
             ];
-            let mut diffuse = amb.to_array().map(f32x8::splat);
-            for (d, c) in dirs.clone() {
+            let mut diffuse = splat3::<F>(amb);
+            for light in dirs {
+                let (d, c) = (splat3::<F>(light.direction), splat3::<F>(light.color));
                 // `0.max(x)` is `0 < x ? x : 0`: NaN gives 0, as `f32::max` does.
-                let ndl = f32x8::ZERO.max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
+                let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
                 for k in 0..3 {
-                    diffuse[k] += c[k] * ndl;
+                    diffuse[k] = diffuse[k] + c[k] * ndl;
                 }
             }
             let mut albedo = if layout.albedo {
@@ -599,12 +636,16 @@ fn directional_groups(
                         .get(g.material[i + l] as usize)
                         .map_or(Vec3::ZERO, |m| m.diffuse)
                 });
-                [0, 1, 2].map(|k| f32x8::new(d.map(|v| v[k])))
+                [
+                    F::new(d.map(|v| v.x)),
+                    F::new(d.map(|v| v.y)),
+                    F::new(d.map(|v| v.z)),
+                ]
             } else {
-                m0.diffuse.to_array().map(f32x8::splat)
+                splat3::<F>(m0.diffuse)
             };
             for k in 0..3 {
-                albedo[k] *= diffuse[k];
+                albedo[k] = albedo[k] * diffuse[k];
             }
             if any_emissive {
                 let em: [Vec3; 8] = std::array::from_fn(|l| {
@@ -616,10 +657,10 @@ fn directional_groups(
                     scene.materials.get(m).map_or(Vec3::ZERO, |m| m.emissive)
                 });
                 for k in 0..3 {
-                    albedo[k] = f32x8::new(em.map(|v| v[k])) + albedo[k];
+                    albedo[k] = F::new(em.map(|v| v[k])) + albedo[k];
                 }
             }
-            f(y, gx, Some((albedo, !empty)));
+            sink.group(y, gx, Some((albedo, !empty)));
         }
     }
 }

@@ -3,6 +3,7 @@
 //! transfer functions.
 
 use crate::scene::Texture;
+use crate::simd::{F8, I8};
 use glam::{Vec2, Vec4};
 use std::sync::OnceLock;
 
@@ -76,36 +77,39 @@ impl Encoding {
 /// to 0 as `clamp` + `as u8` do, truncating `c·255 + 0.5` is its rounding).
 #[inline]
 pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -> [[u8; 4]; 8] {
-    use wide::{f32x8, i32x8, CmpGt};
+    use wide::f32x8;
     let load = |v: &[f32]| f32x8::new(v.try_into().unwrap_or([0.0; 8]));
-    let covered: i32x8 = bytemuck::cast(load(a).cmp_gt(f32x8::ZERO));
+    let covered = F8::cmp_gt(load(a), f32x8::ZERO).to_bits();
     encode8(Encoding::Linear, [load(r), load(g), load(b)], covered, bg)
+}
+
+/// `round(clamp(c, 0, 1) · 255)` per lane, as [`Encoding::Linear`] encodes.
+#[inline(always)]
+fn unorm8<F: F8>(c: F) -> F::I {
+    (F::splat(0.0).max(c).min(F::splat(1.0)) * F::splat(255.0) + F::splat(0.5)).trunc_int()
 }
 
 /// [`Encoding::encode`] of 8 pixels: RGBA8 with alpha 255 where `covered` (a lane mask), `bg`
 /// elsewhere. Linear encoding runs 8 lanes at once, with the scalar encoder's bytes.
 #[inline(always)]
-pub fn encode8(
+pub(crate) fn encode8<F: F8>(
     enc: Encoding,
-    rgb: [wide::f32x8; 3],
-    covered: wide::i32x8,
+    rgb: [F; 3],
+    covered: F::I,
     bg: [u8; 4],
 ) -> [[u8; 4]; 8] {
-    use wide::{f32x8, i32x8};
     let bg32 = u32::from_le_bytes(bg);
     match enc {
         Encoding::Linear => {
-            let e = |c: f32x8| {
-                (f32x8::ZERO.max(c).min(f32x8::ONE) * f32x8::splat(255.0) + f32x8::splat(0.5))
-                    .trunc_int()
-            };
             let [r, g, b] = rgb;
-            let packed: i32x8 = e(r) | (e(g) << 8) | (e(b) << 16) | i32x8::splat(255 << 24);
-            let out = covered.blend(packed, i32x8::splat(bg32 as i32)).to_array();
+            let packed =
+                unorm8(r) | unorm8(g).shl::<8>() | unorm8(b).shl::<16>() | F::I::splat(255 << 24);
+            let out = covered.blend(packed, F::I::splat(bg32 as i32)).to_array();
             out.map(|v| (v as u32).to_le_bytes())
         }
         enc => {
-            let (m, [r, g, b]) = (covered.to_array(), rgb.map(|c| c.to_array()));
+            let m = covered.to_array();
+            let [r, g, b] = [rgb[0].to_array(), rgb[1].to_array(), rgb[2].to_array()];
             std::array::from_fn(|l| {
                 if m[l] != 0 {
                     [enc.encode(r[l]), enc.encode(g[l]), enc.encode(b[l]), 255]

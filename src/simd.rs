@@ -1,0 +1,608 @@
+//! The 8-lane vocabulary of the tile kernels, and how they get the CPU's SIMD width at run time.
+//!
+//! `wide` fixes its width when the crate is compiled: a build without `-C target-cpu` (what a
+//! dependency gets) runs `f32x8` as two SSE halves even on a CPU with AVX2. So the tile phase
+//! (rasterization, g-buffer fill, directional shading, encoding) is written once, generic over
+//! [`F8`]/[`I8`], and instantiated twice: with `wide`'s types (any CPU, and the only instance off
+//! x86-64) and with [`avx2`]'s 256-bit types inside a `#[target_feature(enable = "avx2")]`
+//! entry point chosen at run time ([`has_avx2`], unless [`Simd::Baseline`] is asked for). Every operation of the AVX2 types computes the
+//! same bits as its `wide` counterpart (the same IEEE operations, the same NaN and
+//! out-of-range rules), so the image does not depend on the CPU: the unit tests below check that lane by lane, and
+//! `tests/simd.rs` frame by frame.
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+use wide::{f32x8, i32x8, CmpEq, CmpGt, CmpLt};
+
+/// Eight `f32` lanes: the operations the tile kernels use, with `wide::f32x8`'s semantics.
+pub(crate) trait F8:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + BitAnd<Output = Self>
+    + BitOr<Output = Self>
+{
+    /// The matching integer lanes.
+    type I: I8<F = Self>;
+    /// All lanes `v`.
+    fn splat(v: f32) -> Self;
+    /// From an array, lane 0 first.
+    fn new(v: [f32; 8]) -> Self;
+    /// From a `wide` vector (the tile buffers' storage type).
+    fn from_wide(v: f32x8) -> Self;
+    /// As a `wide` vector.
+    fn to_wide(self) -> f32x8;
+    /// The lanes as an array.
+    fn to_array(self) -> [f32; 8];
+    /// `self < rhs ? rhs : self` per lane.
+    fn max(self, rhs: Self) -> Self;
+    /// `self > rhs ? rhs : self` per lane.
+    fn min(self, rhs: Self) -> Self;
+    /// Correctly rounded square root.
+    fn sqrt(self) -> Self;
+    /// Round to nearest, ties to even (lanes beyond `i32` unchanged).
+    fn round(self) -> Self;
+    /// Truncation to `i32`: NaN gives 0, too large gives `i32::MAX`, too small `i32::MIN`.
+    fn trunc_int(self) -> Self::I;
+    /// Integer lanes converted (rounded) to `f32`.
+    fn from_i32(v: Self::I) -> Self;
+    /// Lane mask of `self < rhs` (false for NaN).
+    fn cmp_lt(self, rhs: Self) -> Self;
+    /// Lane mask of `self > rhs` (false for NaN).
+    fn cmp_gt(self, rhs: Self) -> Self;
+    /// Lane mask of finite lanes.
+    fn is_finite(self) -> Self;
+    /// Per lane `t` where the mask `self` is set, else `f`.
+    fn blend(self, t: Self, f: Self) -> Self;
+    /// The bits as integer lanes.
+    fn to_bits(self) -> Self::I;
+}
+
+/// Eight `i32` lanes: the operations the tile kernels use, with `wide::i32x8`'s semantics.
+pub(crate) trait I8:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + BitAnd<Output = Self>
+    + BitOr<Output = Self>
+    + Not<Output = Self>
+{
+    /// The matching float lanes.
+    type F: F8<I = Self>;
+    /// All lanes `v`.
+    fn splat(v: i32) -> Self;
+    /// From an array, lane 0 first.
+    fn new(v: [i32; 8]) -> Self;
+    /// From a `wide` vector (the tile buffers' storage type).
+    fn from_wide(v: i32x8) -> Self;
+    /// As a `wide` vector.
+    fn to_wide(self) -> i32x8;
+    /// The lanes as an array.
+    fn to_array(self) -> [i32; 8];
+    /// Shift every lane left by `N` bits.
+    fn shl<const N: i32>(self) -> Self;
+    /// Lane mask of `self > rhs`.
+    fn cmp_gt(self, rhs: Self) -> Self;
+    /// Lane mask of `self < rhs`.
+    fn cmp_lt(self, rhs: Self) -> Self;
+    /// Lane mask of `self == rhs`.
+    fn cmp_eq(self, rhs: Self) -> Self;
+    /// Per lane `t` where the mask `self` is set, else `f`.
+    fn blend(self, t: Self, f: Self) -> Self;
+    /// The lanes' sign bits, lane 0 in bit 0.
+    fn move_mask(self) -> u32;
+    /// The bits as float lanes.
+    fn to_bits(self) -> Self::F;
+    /// Any sign bit set.
+    #[inline(always)]
+    fn any(self) -> bool {
+        self.move_mask() != 0
+    }
+    /// No sign bit set.
+    #[inline(always)]
+    fn none(self) -> bool {
+        self.move_mask() == 0
+    }
+    /// Every sign bit set.
+    #[inline(always)]
+    fn all(self) -> bool {
+        self.move_mask() == 0xff
+    }
+}
+
+impl F8 for f32x8 {
+    type I = i32x8;
+    #[inline(always)]
+    fn splat(v: f32) -> Self {
+        f32x8::splat(v)
+    }
+    #[inline(always)]
+    fn new(v: [f32; 8]) -> Self {
+        f32x8::new(v)
+    }
+    #[inline(always)]
+    fn from_wide(v: f32x8) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn to_wide(self) -> f32x8 {
+        self
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f32; 8] {
+        f32x8::to_array(self)
+    }
+    #[inline(always)]
+    fn max(self, rhs: Self) -> Self {
+        f32x8::max(self, rhs)
+    }
+    #[inline(always)]
+    fn min(self, rhs: Self) -> Self {
+        f32x8::min(self, rhs)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32x8::sqrt(self)
+    }
+    #[inline(always)]
+    fn round(self) -> Self {
+        f32x8::round(self)
+    }
+    #[inline(always)]
+    fn trunc_int(self) -> i32x8 {
+        f32x8::trunc_int(self)
+    }
+    #[inline(always)]
+    fn from_i32(v: i32x8) -> Self {
+        f32x8::from_i32x8(v)
+    }
+    #[inline(always)]
+    fn cmp_lt(self, rhs: Self) -> Self {
+        CmpLt::cmp_lt(self, rhs)
+    }
+    #[inline(always)]
+    fn cmp_gt(self, rhs: Self) -> Self {
+        CmpGt::cmp_gt(self, rhs)
+    }
+    #[inline(always)]
+    fn is_finite(self) -> Self {
+        f32x8::is_finite(self)
+    }
+    #[inline(always)]
+    fn blend(self, t: Self, f: Self) -> Self {
+        f32x8::blend(self, t, f)
+    }
+    #[inline(always)]
+    fn to_bits(self) -> i32x8 {
+        bytemuck::cast(self)
+    }
+}
+
+impl I8 for i32x8 {
+    type F = f32x8;
+    #[inline(always)]
+    fn splat(v: i32) -> Self {
+        i32x8::splat(v)
+    }
+    #[inline(always)]
+    fn new(v: [i32; 8]) -> Self {
+        i32x8::new(v)
+    }
+    #[inline(always)]
+    fn from_wide(v: i32x8) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn to_wide(self) -> i32x8 {
+        self
+    }
+    #[inline(always)]
+    fn to_array(self) -> [i32; 8] {
+        i32x8::to_array(self)
+    }
+    #[inline(always)]
+    fn shl<const N: i32>(self) -> Self {
+        self << N
+    }
+    #[inline(always)]
+    fn cmp_gt(self, rhs: Self) -> Self {
+        CmpGt::cmp_gt(self, rhs)
+    }
+    #[inline(always)]
+    fn cmp_lt(self, rhs: Self) -> Self {
+        CmpLt::cmp_lt(self, rhs)
+    }
+    #[inline(always)]
+    fn cmp_eq(self, rhs: Self) -> Self {
+        CmpEq::cmp_eq(self, rhs)
+    }
+    #[inline(always)]
+    fn blend(self, t: Self, f: Self) -> Self {
+        i32x8::blend(self, t, f)
+    }
+    #[inline(always)]
+    fn move_mask(self) -> u32 {
+        i32x8::move_mask(self) as u32
+    }
+    #[inline(always)]
+    fn to_bits(self) -> f32x8 {
+        bytemuck::cast(self)
+    }
+}
+
+/// Which instance of the tile kernels a renderer runs (the render option
+/// [`crate::RenderOptions::simd`]). Never changes the image, only its speed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Simd {
+    /// The widest the CPU has: AVX2 where [`has_avx2`] says so, else `wide`'s compile-time
+    /// choice.
+    #[default]
+    Auto,
+    /// `wide`'s compile-time choice (SSE2 in a default x86-64 build): to measure dispatch.
+    Baseline,
+}
+
+impl Simd {
+    /// Both, `Auto` first.
+    pub const ALL: [Simd; 2] = [Simd::Auto, Simd::Baseline];
+
+    /// `auto` or `baseline`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Simd::Auto => "auto",
+            Simd::Baseline => "baseline",
+        }
+    }
+
+    /// The level called `name` ([`Simd::name`]), if any.
+    pub fn parse(name: &str) -> Option<Simd> {
+        Simd::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// True if this level runs the AVX2 instance on this CPU.
+    pub fn uses_avx2(self) -> bool {
+        self == Simd::Auto && has_avx2()
+    }
+}
+
+/// True if this CPU can run the AVX2 instance of the tile kernels (`std` caches the check).
+#[inline]
+pub fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// 256-bit AVX2 lanes with `wide`'s semantics.
+///
+/// Values of these types exist only inside functions compiled with
+/// `#[target_feature(enable = "avx2")]` that the dispatcher calls after [`has_avx2`] returned
+/// true: that is what makes the intrinsics calls below sound. The types are crate-private, and
+/// every kernel taking them is `#[inline(always)]` into such a function.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2 {
+    use super::{F8, I8};
+    use std::arch::x86_64::*;
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+    /// Eight `f32` in one AVX register.
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub(crate) struct F(__m256);
+    /// Eight `i32` in one AVX register.
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub(crate) struct I(__m256i);
+
+    // SAFETY (every `unsafe` block in this module): the intrinsics need AVX/AVX2, which the CPU
+    // has: values of `F` and `I` are only made inside the AVX2 entry points, which run after
+    // `has_avx2()` (see the module comment). Loads and stores go through references to arrays
+    // of the right size, so they stay in bounds.
+    macro_rules! avx {
+        ($e:expr) => {
+            unsafe { $e }
+        };
+    }
+
+    macro_rules! binop {
+        ($t:ident, $tr:ident, $m:ident, $f:ident) => {
+            impl $tr for $t {
+                type Output = $t;
+                #[inline(always)]
+                fn $m(self, rhs: $t) -> $t {
+                    $t(avx!($f(self.0, rhs.0)))
+                }
+            }
+        };
+    }
+    binop!(F, Add, add, _mm256_add_ps);
+    binop!(F, Sub, sub, _mm256_sub_ps);
+    binop!(F, Mul, mul, _mm256_mul_ps);
+    binop!(F, Div, div, _mm256_div_ps);
+    binop!(F, BitAnd, bitand, _mm256_and_ps);
+    binop!(F, BitOr, bitor, _mm256_or_ps);
+    binop!(I, Add, add, _mm256_add_epi32);
+    binop!(I, Sub, sub, _mm256_sub_epi32);
+    binop!(I, Mul, mul, _mm256_mullo_epi32);
+    binop!(I, BitAnd, bitand, _mm256_and_si256);
+    binop!(I, BitOr, bitor, _mm256_or_si256);
+
+    impl Not for I {
+        type Output = I;
+        #[inline(always)]
+        fn not(self) -> I {
+            I(avx!(_mm256_xor_si256(self.0, _mm256_set1_epi32(-1))))
+        }
+    }
+
+    impl F {
+        #[inline(always)]
+        fn is_nan(self) -> F {
+            F(avx!(_mm256_cmp_ps::<_CMP_UNORD_Q>(self.0, self.0)))
+        }
+    }
+
+    impl F8 for F {
+        type I = I;
+        #[inline(always)]
+        fn splat(v: f32) -> F {
+            F(avx!(_mm256_set1_ps(v)))
+        }
+        #[inline(always)]
+        fn new(v: [f32; 8]) -> F {
+            F(avx!(_mm256_loadu_ps(v.as_ptr())))
+        }
+        #[inline(always)]
+        fn from_wide(v: wide::f32x8) -> F {
+            F(avx!(_mm256_loadu_ps(v.as_array_ref().as_ptr())))
+        }
+        #[inline(always)]
+        fn to_wide(self) -> wide::f32x8 {
+            wide::f32x8::new(self.to_array())
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f32; 8] {
+            let mut out = [0.0f32; 8];
+            avx!(_mm256_storeu_ps(out.as_mut_ptr(), self.0));
+            out
+        }
+        // `maxps`/`minps` return `rhs` when either lane is NaN; `wide` then takes `self` where
+        // `rhs` is NaN. The same two steps here.
+        #[inline(always)]
+        fn max(self, rhs: F) -> F {
+            rhs.is_nan()
+                .blend(self, F(avx!(_mm256_max_ps(self.0, rhs.0))))
+        }
+        #[inline(always)]
+        fn min(self, rhs: F) -> F {
+            rhs.is_nan()
+                .blend(self, F(avx!(_mm256_min_ps(self.0, rhs.0))))
+        }
+        #[inline(always)]
+        fn sqrt(self) -> F {
+            F(avx!(_mm256_sqrt_ps(self.0)))
+        }
+        // `wide`'s SSE2 rounding: convert to i32 (nearest even) and back, keeping lanes the
+        // conversion cannot hold (it returns 0x8000_0000 for them). Unlike `roundps` this
+        // turns -0.4 into +0.0, so it is copied, not replaced.
+        #[inline(always)]
+        fn round(self) -> F {
+            let mi = avx!(_mm256_cvtps_epi32(self.0));
+            let f = F(avx!(_mm256_cvtepi32_ps(mi)));
+            let out_of_range = I(mi).cmp_eq(I::splat(i32::MIN)).to_bits();
+            out_of_range.blend(self, f)
+        }
+        #[inline(always)]
+        fn trunc_int(self) -> I {
+            let non_nan = self & F(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0)));
+            let flip = F(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(
+                self.0,
+                _mm256_set1_ps(2147483648.0)
+            )));
+            let t = I(avx!(_mm256_cvttps_epi32(non_nan.0)));
+            I(avx!(_mm256_xor_si256(flip.to_bits().0, t.0)))
+        }
+        #[inline(always)]
+        fn from_i32(v: I) -> F {
+            F(avx!(_mm256_cvtepi32_ps(v.0)))
+        }
+        #[inline(always)]
+        fn cmp_lt(self, rhs: F) -> F {
+            F(avx!(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, rhs.0)))
+        }
+        #[inline(always)]
+        fn cmp_gt(self, rhs: F) -> F {
+            F(avx!(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, rhs.0)))
+        }
+        #[inline(always)]
+        fn is_finite(self) -> F {
+            // Exponent bits not all set, as `wide` tests them.
+            let exp = I::splat(0xFF00_0000u32 as i32);
+            let shifted = self.to_bits().shl::<1>();
+            (!(shifted & exp).cmp_eq(exp)).to_bits()
+        }
+        #[inline(always)]
+        fn blend(self, t: F, f: F) -> F {
+            F(avx!(_mm256_blendv_ps(f.0, t.0, self.0)))
+        }
+        #[inline(always)]
+        fn to_bits(self) -> I {
+            I(avx!(_mm256_castps_si256(self.0)))
+        }
+    }
+
+    impl I8 for I {
+        type F = F;
+        #[inline(always)]
+        fn splat(v: i32) -> I {
+            I(avx!(_mm256_set1_epi32(v)))
+        }
+        #[inline(always)]
+        fn new(v: [i32; 8]) -> I {
+            I(avx!(_mm256_loadu_si256(v.as_ptr().cast())))
+        }
+        #[inline(always)]
+        fn from_wide(v: wide::i32x8) -> I {
+            I(avx!(_mm256_loadu_si256(v.as_array_ref().as_ptr().cast())))
+        }
+        #[inline(always)]
+        fn to_wide(self) -> wide::i32x8 {
+            wide::i32x8::new(self.to_array())
+        }
+        #[inline(always)]
+        fn to_array(self) -> [i32; 8] {
+            let mut out = [0i32; 8];
+            avx!(_mm256_storeu_si256(out.as_mut_ptr().cast(), self.0));
+            out
+        }
+        #[inline(always)]
+        fn shl<const N: i32>(self) -> I {
+            I(avx!(_mm256_slli_epi32::<N>(self.0)))
+        }
+        #[inline(always)]
+        fn cmp_gt(self, rhs: I) -> I {
+            I(avx!(_mm256_cmpgt_epi32(self.0, rhs.0)))
+        }
+        #[inline(always)]
+        fn cmp_lt(self, rhs: I) -> I {
+            I(avx!(_mm256_cmpgt_epi32(rhs.0, self.0)))
+        }
+        #[inline(always)]
+        fn cmp_eq(self, rhs: I) -> I {
+            I(avx!(_mm256_cmpeq_epi32(self.0, rhs.0)))
+        }
+        #[inline(always)]
+        fn blend(self, t: I, f: I) -> I {
+            I(avx!(_mm256_blendv_epi8(f.0, t.0, self.0)))
+        }
+        #[inline(always)]
+        fn move_mask(self) -> u32 {
+            avx!(_mm256_movemask_ps(_mm256_castsi256_ps(self.0))) as u32
+        }
+        #[inline(always)]
+        fn to_bits(self) -> F {
+            F(avx!(_mm256_castsi256_ps(self.0)))
+        }
+    }
+
+    /// Runs `f` with AVX2 enabled for everything inlined into it (the tests' entry point).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 ([`super::has_avx2`]).
+    #[cfg(test)]
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn run<R>(f: impl FnOnce() -> R) -> R {
+        f()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Inputs that probe the corners of each operation: signed zeros, halves (ties), NaN,
+    /// infinities, subnormals, values beyond `i32`.
+    fn probes() -> Vec<[f32; 8]> {
+        let v = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            2.5,
+            -2.5,
+            -0.4,
+            0.4,
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE / 4.0,
+            3e9,
+            -3e9,
+            2147483648.0,
+            -2147483648.0,
+            2147483520.0,
+            16777217.0,
+            1.0 / 3.0,
+            -7.25,
+            255.49998,
+            1e-30,
+        ];
+        let mut out = Vec::new();
+        for s in 0..v.len() {
+            out.push(std::array::from_fn(|l| v[(s + l * 5) % v.len()]));
+        }
+        out
+    }
+
+    fn bits(v: [f32; 8]) -> [u32; 8] {
+        v.map(f32::to_bits)
+    }
+
+    /// Every operation of a type pair, as bit patterns, for inputs `a` and `b`.
+    #[inline(always)]
+    fn ops<F: F8>(a: [f32; 8], b: [f32; 8]) -> Vec<[u32; 8]> {
+        let (x, y) = (F::new(a), F::new(b));
+        let i = |v: F::I| v.to_array().map(|l| l as u32);
+        let xi = x.to_bits();
+        vec![
+            bits((x + y).to_array()),
+            bits((x - y).to_array()),
+            bits((x * y).to_array()),
+            bits((x / y).to_array()),
+            bits(x.max(y).to_array()),
+            bits(x.min(y).to_array()),
+            bits(x.sqrt().to_array()),
+            bits(x.round().to_array()),
+            i(x.trunc_int()),
+            bits(F::from_i32(xi).to_array()),
+            bits(x.cmp_lt(y).to_array()),
+            bits(x.cmp_gt(y).to_array()),
+            bits(x.is_finite().to_array()),
+            bits(x.cmp_lt(y).blend(x, y).to_array()),
+            bits((x & y | F::splat(0.25)).to_array()),
+            i(xi.cmp_gt(y.to_bits())),
+            i(xi.cmp_lt(y.to_bits())),
+            i(xi.cmp_eq(y.to_bits()) | !xi),
+            i(xi * y.to_bits() + xi.shl::<8>() - I8::splat(3)),
+            i(xi.cmp_gt(y.to_bits()).blend(xi, y.to_bits())),
+            [
+                xi.move_mask(),
+                xi.any() as u32,
+                xi.all() as u32,
+                xi.none() as u32,
+                0,
+                0,
+                0,
+                0,
+            ],
+            bits(F::from_wide(x.to_wide()).to_array()),
+        ]
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_lanes_match_wide_to_the_bit() {
+        if !has_avx2() {
+            eprintln!("no AVX2 here: nothing to compare");
+            return;
+        }
+        let p = probes();
+        for a in &p {
+            for b in &p {
+                let want = ops::<f32x8>(*a, *b);
+                // SAFETY: `has_avx2()` returned true above.
+                let got = unsafe { avx2::run(|| ops::<avx2::F>(*a, *b)) };
+                assert_eq!(got, want, "inputs {a:?} and {b:?}");
+            }
+        }
+    }
+}
