@@ -13,6 +13,7 @@ use crate::limits::{GUARD_BAND_PX, MAX_CLIPPED_VERTICES, SUBPIXEL_ONE};
 use crate::raster::{NoAlphaTest, TileRaster};
 use crate::scene::{Lights, PointLight, SceneBuilder};
 use crate::setup::{setup_triangle, Rejected, SetupVertex};
+use crate::simd::Simd;
 use crate::vertex::{ScreenVertex, Viewport};
 use crate::{Framebuffer, RenderOptions, Renderer};
 use glam::{DVec4, Vec3};
@@ -290,33 +291,37 @@ pub fn check_obj(data: &[u8]) -> Result<(), String> {
 
 /// Renderers kept across fuzz iterations, keyed by (threads, tile size): building a thread pool
 /// per input would dominate the fuzzer's time.
-type RendererCache = Vec<((usize, u32), Mutex<Renderer>)>;
+type RendererCache = Vec<((usize, u32, Simd), Mutex<Renderer>)>;
 
-fn renderer(threads: usize, tile: u32) -> &'static Mutex<Renderer> {
+fn renderer(threads: usize, tile: u32, simd: Simd) -> &'static Mutex<Renderer> {
     static R: OnceLock<RendererCache> = OnceLock::new();
     let all = R.get_or_init(|| {
         let mut v = Vec::new();
         for th in [1, 2] {
             for t in [8, 16, 64] {
-                let r = Renderer::new(RenderOptions {
-                    threads: th,
-                    tile_size: t,
-                    ..RenderOptions::default()
-                })
-                .expect("fuzz renderer");
-                v.push(((th, t), Mutex::new(r)));
+                for simd in Simd::ALL {
+                    let r = Renderer::new(RenderOptions {
+                        threads: th,
+                        tile_size: t,
+                        simd,
+                        ..RenderOptions::default()
+                    })
+                    .expect("fuzz renderer");
+                    v.push(((th, t, simd), Mutex::new(r)));
+                }
             }
         }
         v
     });
     &all.iter()
-        .find(|(k, _)| *k == (threads, tile))
+        .find(|(k, _)| *k == (threads, tile, simd))
         .expect("known renderer")
         .1
 }
 
 /// The whole pipeline on a small arbitrary scene (a few triangles, a camera, lights): no panic,
-/// and the same bytes for 1 and 2 threads and for two tile sizes.
+/// and the same bytes for 1 and 2 threads, for three tile sizes, and for the AVX2 and baseline
+/// tile kernels (the run-time dispatch).
 pub fn check_render(data: &[u8]) -> Result<(), String> {
     let mut b = Bytes::new(data);
     let w = 1 + (b.u8() as u32 % 64);
@@ -357,16 +362,23 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
         far: b.f32() * 100.0,
     };
     let mut out: Vec<Framebuffer> = Vec::new();
-    for (th, tile) in [(1, 8), (2, 8), (2, 16), (1, 64)] {
+    let configs = [
+        (1, 8, Simd::Auto),
+        (2, 8, Simd::Auto),
+        (2, 16, Simd::Auto),
+        (1, 64, Simd::Auto),
+        (2, 16, Simd::Baseline),
+    ];
+    for (th, tile, simd) in configs {
         let mut fb = Framebuffer::new(w, h, true).map_err(|e| e.to_string())?;
-        let r = renderer(th, tile)
+        let r = renderer(th, tile, simd)
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .render(&scene, &camera, &mut fb);
         match r {
             Ok(_) => out.push(fb),
             Err(crate::Error::InvalidParameter(_)) if out.is_empty() => return Ok(()),
-            Err(e) => return Err(format!("threads {th} tile {tile}: {e}")),
+            Err(e) => return Err(format!("threads {th} tile {tile} {simd:?}: {e}")),
         }
     }
     for fb in &out[1..] {
@@ -380,7 +392,7 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
                     .as_ref()
                     .map(|d| d.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
         {
-            return Err("output differs between thread counts / tile sizes".into());
+            return Err("output differs between thread counts / tile sizes / SIMD levels".into());
         }
     }
     if let Some(d) = &out[0].depth {

@@ -236,9 +236,11 @@ impl SetupVertex {
     }
 }
 
+/// `ceil(a / 2^bits)`. A shift, not a division: `one` is a run-time power of two, and an
+/// integer division per box corner was a visible share of set-up on million-triangle meshes.
 #[inline]
-fn ceil_div(a: i32, b: i32) -> i32 {
-    -(-a).div_euclid(b)
+fn ceil_shr(a: i32, bits: u32) -> i32 {
+    -((-a) >> bits)
 }
 
 /// A triangle that passed [`classify`]: oriented (positive area), with its pixel box.
@@ -289,10 +291,12 @@ pub fn classify(
     let xmax = v0.s.x.max(v1.s.x).max(v2.s.x) + m;
     let ymin = v0.s.y.min(v1.s.y).min(v2.s.y) - m;
     let ymax = v0.s.y.max(v1.s.y).max(v2.s.y) + m;
-    let x0 = (vp.cx + ceil_div(xmin - half, one)).max(0);
-    let x1 = (vp.cx + (xmax - half).div_euclid(one)).min(vp.width as i32 - 1);
-    let y0 = (vp.cy + ceil_div(ymin - half, one)).max(0);
-    let y1 = (vp.cy + (ymax - half).div_euclid(one)).min(vp.height as i32 - 1);
+    // Floor division by `one = 2^bits` is an arithmetic shift right.
+    let bits = vp.bits;
+    let x0 = (vp.cx + ceil_shr(xmin - half, bits)).max(0);
+    let x1 = (vp.cx + ((xmax - half) >> bits)).min(vp.width as i32 - 1);
+    let y0 = (vp.cy + ceil_shr(ymin - half, bits)).max(0);
+    let y1 = (vp.cy + ((ymax - half) >> bits)).min(vp.height as i32 - 1);
     if x0 > x1 || y0 > y1 {
         return Err(Rejected::NoSamples);
     }
