@@ -332,7 +332,9 @@ impl<'a> FrameTris<'a> {
         }
     }
 
-    /// Starts loading what [`FrameTris::setup`] of entry `r` will read.
+    /// Starts loading what [`FrameTris::setup`] of entry `r` will read: the stored set-up, or
+    /// (by reference) the triangle's vertex indices. Issue it well ahead of
+    /// [`FrameTris::prefetch_vertices`] for the same entry, which reads those indices.
     #[inline(always)]
     pub fn prefetch(&self, chunk: usize, r: TriRef) {
         if r & STORED != 0 {
@@ -345,6 +347,17 @@ impl<'a> FrameTris<'a> {
             }
         } else if let Some(t) = self.scene.triangles.get(r as usize) {
             crate::pipeline::prefetch(t);
+        }
+    }
+
+    /// Starts loading the snapped vertices of by-reference entry `r` (reads its indices, so
+    /// they should be in cache by now, from an earlier [`FrameTris::prefetch`]).
+    #[inline(always)]
+    pub fn prefetch_vertices(&self, r: TriRef) {
+        if r & STORED != 0 {
+            return;
+        }
+        if let Some(t) = self.scene.triangles.get(r as usize) {
             for &i in t {
                 if let Some(v) = self.verts.screen.get(i as usize) {
                     crate::pipeline::prefetch(v);

@@ -156,9 +156,7 @@ impl GBuffer {
             && !layout.albedo
             && !layout.view_depth;
         let gpr = s / crate::raster::LANES;
-        let mut last = NO_TRIANGLE;
-        let mut cached: Option<Sample> = None;
-        let mut attr: Option<(TriAttr, TriData<'_>)> = None;
+        let mut cache = AttrCache::default();
         for y in 0..rect.h as usize {
             for gx in 0..(rect.w as usize).div_ceil(crate::raster::LANES) {
                 let group = raster.vis[y * gpr + gx];
@@ -170,28 +168,11 @@ impl GBuffer {
                     if first == NO_TRIANGLE {
                         continue;
                     }
-                    if flat {
-                        if first != last {
-                            last = first;
-                            attr = tris
-                                .attr(first)
-                                .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
-                            cached = attr.as_ref().map(|(_, d)| d.sample(Vec3::ZERO, 0.0));
-                        }
-                        if let Some(c) = &cached {
-                            self.store8(y * s + gx * 8, c);
-                        }
-                        continue;
-                    }
-                    // Smooth normals: interpolate the 8 pixels together.
-                    if first != last {
-                        last = first;
-                        attr = tris
-                            .attr(first)
-                            .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
-                        cached = None;
-                    }
-                    if let Some((a, d)) = &attr {
+                    let e = cache.get(first, tris, scene, layout, flat);
+                    if let Some(c) = &e.flat {
+                        self.store8(y * s + gx * 8, c);
+                    } else if let Some((a, d)) = &e.attr {
+                        // Smooth normals: interpolate the 8 pixels together.
                         self.write8::<F>(
                             y * s + gx * 8,
                             a,
@@ -209,20 +190,10 @@ impl GBuffer {
                         continue;
                     }
                     let i = y * s + x;
-                    if id != last {
-                        // Neighbours mostly share a triangle: its attribute set-up is made once.
-                        last = id;
-                        attr = tris
-                            .attr(id)
-                            .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
-                        cached = match (&attr, flat) {
-                            (Some((_, d)), true) => Some(d.sample(Vec3::ZERO, 0.0)),
-                            _ => None,
-                        };
-                    }
-                    if let Some(c) = &cached {
+                    let e = cache.get(id, tris, scene, layout, flat);
+                    if let Some(c) = &e.flat {
                         self.store(i, c);
-                    } else if let Some((a, d)) = &attr {
+                    } else if let Some((a, d)) = &e.attr {
                         self.store(i, &d.sample_px(a, rect.x0 + x as i32, rect.y0 + y as i32));
                     }
                 }
@@ -506,6 +477,61 @@ fn sample_filtered(filter: Filter, tex: &crate::scene::Texture, uv: Vec2, lod: f
 #[inline]
 pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
     TriData::new(scene, layout, src).sample(b, w)
+}
+
+/// The attribute set-ups of the last two triangles [`GBuffer::fill`] met: neighbouring pixels
+/// mostly share a triangle, and along an edge they alternate between two, which a one-entry
+/// cache would set up again at every switch.
+struct AttrCache<'a> {
+    /// Most recent first.
+    e: [AttrEntry<'a>; 2],
+}
+
+struct AttrEntry<'a> {
+    id: u32,
+    attr: Option<(TriAttr, TriData<'a>)>,
+    /// The one sample every pixel of a flat-shaded triangle gets, when the layout allows it.
+    flat: Option<Sample>,
+}
+
+impl Default for AttrCache<'_> {
+    fn default() -> Self {
+        let none = || AttrEntry {
+            id: NO_TRIANGLE,
+            attr: None,
+            flat: None,
+        };
+        AttrCache {
+            e: [none(), none()],
+        }
+    }
+}
+
+impl<'a> AttrCache<'a> {
+    #[inline(always)]
+    fn get(
+        &mut self,
+        id: u32,
+        tris: &FrameTris<'_>,
+        scene: &'a Scene,
+        layout: GBufferLayout,
+        flat: bool,
+    ) -> &AttrEntry<'a> {
+        if self.e[0].id != id {
+            self.e.swap(0, 1);
+            if self.e[0].id != id {
+                let attr = tris
+                    .attr(id)
+                    .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
+                let flat = match (&attr, flat) {
+                    (Some((_, d)), true) => Some(d.sample(Vec3::ZERO, 0.0)),
+                    _ => None,
+                };
+                self.e[0] = AttrEntry { id, attr, flat };
+            }
+        }
+        &self.e[0]
+    }
 }
 
 #[cfg(test)]
