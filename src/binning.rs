@@ -313,6 +313,7 @@ impl<'a> FrameTris<'a> {
         Some((self.shift_setup(t), self.shift_attr(a)))
     }
 
+    #[inline(always)]
     fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
         let t = self.scene.triangles.get(src as usize)?;
         let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
@@ -320,7 +321,7 @@ impl<'a> FrameTris<'a> {
     }
 
     /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.
-    #[inline]
+    #[inline(always)]
     pub fn setup(&self, chunk: usize, r: TriRef) -> Option<(TriSetup, u32)> {
         if r & STORED != 0 {
             let local = r & !STORED;
@@ -367,7 +368,7 @@ impl<'a> FrameTris<'a> {
     }
 
     /// The attribute set-up of the triangle with visibility id `id`.
-    #[inline]
+    #[inline(always)]
     pub fn attr(&self, id: u32) -> Option<TriAttr> {
         if id & STORED != 0 {
             let chunk = ((id & !STORED) >> CHUNK_LOCAL_BITS) as usize;

@@ -336,7 +336,7 @@ pub struct TriData<'a> {
 
 impl<'a> TriData<'a> {
     /// Gathers triangle `src`'s corner data for `layout`.
-    #[inline]
+    #[inline(always)]
     pub fn new(scene: &'a Scene, layout: GBufferLayout, src: usize) -> TriData<'a> {
         let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
         let (normals, smooth) = match &scene.normals {

@@ -735,6 +735,7 @@ impl Renderer {
             mat_flags: &mat_flags,
             eye: camera.eye,
             eye_rel_clip: m,
+            avx2: self.opts.simd.uses_avx2(),
         };
         self.chunks[..n_chunks]
             .par_iter_mut()
@@ -848,9 +849,45 @@ struct FrontParams<'a> {
     mat_flags: &'a [u32],
     eye: glam::Vec3,
     eye_rel_clip: glam::Mat4,
+    /// Run the AVX2 build of the front end (the CPU has it and the options allow it).
+    avx2: bool,
 }
 
 fn front_end(
+    chunk: &mut ChunkBins,
+    scene: &Scene,
+    range: std::ops::Range<usize>,
+    v: &Vertices,
+    fp: &FrontParams<'_>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if fp.avx2 {
+        // SAFETY: `fp.avx2` is only true where `has_avx2()` found the CPU to have AVX2.
+        unsafe { front_end_avx2(chunk, scene, range, v, fp) };
+        return;
+    }
+    front_end_impl(chunk, scene, range, v, fp)
+}
+
+/// [`front_end`] compiled for AVX2 (with the set-up functions inlined into it): scalar code,
+/// but with three-operand VEX encoding and BMI.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+unsafe fn front_end_avx2(
+    chunk: &mut ChunkBins,
+    scene: &Scene,
+    range: std::ops::Range<usize>,
+    v: &Vertices,
+    fp: &FrontParams<'_>,
+) {
+    front_end_impl(chunk, scene, range, v, fp)
+}
+
+#[inline(always)]
+fn front_end_impl(
     chunk: &mut ChunkBins,
     scene: &Scene,
     range: std::ops::Range<usize>,

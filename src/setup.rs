@@ -259,7 +259,7 @@ pub struct Classified {
 /// The cheap part of set-up: area, orientation, culling and the pixel box. Everything the
 /// front end needs to reject a triangle or bin a small one; [`raster_setup`] and
 /// [`attr_setup`] finish the job (in the tile, for triangles that are binned by reference).
-#[inline]
+#[inline(always)]
 pub fn classify(
     v: [SetupVertex; 3],
     vp: &Viewport,
@@ -345,7 +345,7 @@ impl Planes {
 }
 
 /// The rasterizer's part of set-up: edge equations with the fill-rule bias, the depth plane.
-#[inline]
+#[inline(always)]
 pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
     let one = vp.one;
     let half = one / 2;
@@ -389,7 +389,7 @@ pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
 }
 
 /// The g-buffer's part of set-up: perspective planes of the source corners' weights.
-#[inline]
+#[inline(always)]
 pub fn attr_setup(c: &Classified, t: &TriSetup, src: u32) -> TriAttr {
     let [v0, v1, v2] = c.v;
     let p = Planes::new(c, 1 << t.subpixel_bits());
@@ -408,7 +408,7 @@ pub fn attr_setup(c: &Classified, t: &TriSetup, src: u32) -> TriAttr {
 /// [`attr_setup`] straight from the corners, for a triangle that already passed [`classify`]:
 /// orientation and the planes only, the same values (the g-buffer pass calls this once per
 /// visible triangle of a tile).
-#[inline]
+#[inline(always)]
 pub fn attr_from_corners(v: [SetupVertex; 3], vp: &Viewport, src: u32) -> Option<TriAttr> {
     let [v0, mut v1, mut v2] = v;
     let area = (v1.s.x as i64 - v0.s.x as i64) * (v2.s.y as i64 - v0.s.y as i64)
