@@ -41,6 +41,18 @@ pub struct TileRect {
 }
 
 impl TileGrid {
+    /// The tile column (or row) of pixel column (or row) `p >= 0`. A shift for power-of-two
+    /// tiles (the default 64), which are most: an integer division per box corner was a
+    /// visible share of binning on million-triangle meshes.
+    #[inline(always)]
+    pub fn tile_of(&self, p: i32) -> i32 {
+        if self.tile.is_power_of_two() {
+            p >> self.tile.trailing_zeros()
+        } else {
+            p / self.tile as i32
+        }
+    }
+
     /// The grid for a target (sizes already validated).
     pub fn new(width: u32, height: u32, tile: u32) -> TileGrid {
         TileGrid {
@@ -157,8 +169,8 @@ fn bin_tiles(
     slack: i32,
 ) -> bool {
     let ts = grid.tile as i32;
-    let (tx0, ty0) = (bbox[0] / ts, bbox[1] / ts);
-    let (tx1, ty1) = (bbox[2] / ts, bbox[3] / ts);
+    let (tx0, ty0) = (grid.tile_of(bbox[0]), grid.tile_of(bbox[1]));
+    let (tx1, ty1) = (grid.tile_of(bbox[2]), grid.tile_of(bbox[3]));
     let before = pairs.len();
     if tx0 == tx1 && ty0 == ty1 {
         pairs.push(((ty0 * grid.tiles_x as i32 + tx0) as u32, r));
@@ -313,10 +325,27 @@ impl<'a> FrameTris<'a> {
         Some((self.shift_setup(t), self.shift_attr(a)))
     }
 
+    /// The snapped corners of source triangle `t` (written out, not `[0, 1, 2].map`: that
+    /// stayed a call per triangle in the tile phase).
+    #[inline(always)]
+    fn corners(&self, t: &[u32; 3]) -> Option<[SetupVertex; 3]> {
+        let s = &self.verts.screen;
+        let (a, b, c) = (
+            s.get(t[0] as usize)?,
+            s.get(t[1] as usize)?,
+            s.get(t[2] as usize)?,
+        );
+        Some([
+            SetupVertex::original(*a, 0),
+            SetupVertex::original(*b, 1),
+            SetupVertex::original(*c, 2),
+        ])
+    }
+
     #[inline(always)]
     fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
         let t = self.scene.triangles.get(src as usize)?;
-        let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
+        let sv = self.corners(t)?;
         classify(sv, &self.vp, self.cull_back).ok()
     }
 
@@ -377,7 +406,7 @@ impl<'a> FrameTris<'a> {
             Some(self.shift_attr(a))
         } else {
             let t = self.scene.triangles.get(id as usize)?;
-            let sv = [0, 1, 2].map(|i| SetupVertex::original(self.verts.screen[t[i] as usize], i));
+            let sv = self.corners(t)?;
             attr_from_corners(sv, &self.vp, id).map(|a| self.shift_attr(a))
         }
     }

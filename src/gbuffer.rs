@@ -338,7 +338,8 @@ impl<'a> TriData<'a> {
     /// Gathers triangle `src`'s corner data for `layout`.
     #[inline(always)]
     pub fn new(scene: &'a Scene, layout: GBufferLayout, src: usize) -> TriData<'a> {
-        let [i0, i1, i2] = scene.triangles[src].map(|v| v as usize);
+        let t = scene.triangles[src];
+        let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
         let (normals, smooth) = match &scene.normals {
             Normals::PerVertex(nv) => ([nv[i0], nv[i1], nv[i2]], true),
             Normals::PerTriangle(nf) => ([nf[src]; 3], false),

@@ -909,7 +909,7 @@ fn front_end_impl(
             st.invalid += 1;
             continue;
         }
-        let [i0, i1, i2] = t.map(|i| i as usize);
+        let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
         let (o0, o1, o2) = (v.outcode[i0], v.outcode[i1], v.outcode[i2]);
         if (o0 | o1 | o2) & OUT_NONFINITE != 0 {
             st.nonfinite += 1;
@@ -949,9 +949,8 @@ fn front_end_impl(
             match classify(sv, vp, cull_back) {
                 Ok(c) => {
                     st.setup += 1;
-                    let ts = grid.tile as i32;
-                    let one_tile =
-                        c.bbox[0] / ts == c.bbox[2] / ts && c.bbox[1] / ts == c.bbox[3] / ts;
+                    let one_tile = grid.tile_of(c.bbox[0]) == grid.tile_of(c.bbox[2])
+                        && grid.tile_of(c.bbox[1]) == grid.tile_of(c.bbox[3]);
                     let t = (!one_tile).then(|| raster_setup(&c, vp, 0));
                     chunk.push_source(src as u32, c.bbox, t.as_ref(), grid, slack);
                 }
