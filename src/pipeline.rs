@@ -703,7 +703,14 @@ impl Renderer {
             ..FrameStats::default()
         };
         let t0 = Instant::now();
-        transform(&scene.positions, camera.eye, &m, &vp, &mut self.verts);
+        transform(
+            &scene.positions,
+            camera.eye,
+            &m,
+            &vp,
+            &mut self.verts,
+            self.opts.simd,
+        );
         let t1 = Instant::now();
         stats.vertex_time = t1 - t0;
 

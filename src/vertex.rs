@@ -200,7 +200,7 @@ impl Viewport {
     ///
     /// Rounds to the nearest sub-pixel (ties to even). The clamp only matters for vertices
     /// outside the guard band, which clipping keeps away from set-up.
-    #[inline]
+    #[inline(always)]
     pub fn project(&self, c: Vec4) -> ScreenVertex {
         let inv_w = 1.0 / c.w;
         let lim = (GUARD_BAND_PX * self.one) as f32;
@@ -230,7 +230,7 @@ impl Viewport {
     }
 
     /// The outcode of a clip-space vertex: which planes it is outside of.
-    #[inline]
+    #[inline(always)]
     pub fn outcode(&self, c: Vec4) -> u8 {
         if !c.is_finite() {
             return OUT_NONFINITE;
@@ -356,39 +356,79 @@ pub fn transform64(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4) -> DVec4 {
 ///
 /// A finite position whose f32 clip coordinates overflow keeps them (non-finite, which tells the
 /// clipper to redo it in f64 with [`transform64`]) and gets its outcode from the f64 result, so
-/// it is clipped rather than dropped.
+/// it is clipped rather than dropped. `simd` picks the build of the loop (the same values
+/// either way; see `simd.rs`).
 pub fn transform(
     positions: &[Vec3],
     eye: Vec3,
     eye_rel_clip: &Mat4,
     vp: &Viewport,
     out: &mut Vertices,
+    simd: crate::simd::Simd,
 ) {
     let n = positions.len();
     out.clip.resize(n, Vec4::ZERO);
     out.screen.resize(n, ScreenVertex::default());
     out.outcode.resize(n, 0);
+    let avx2 = simd.uses_avx2();
     positions
         .par_chunks(BATCH)
         .zip(out.clip.par_chunks_mut(BATCH))
         .zip(out.screen.par_chunks_mut(BATCH))
         .zip(out.outcode.par_chunks_mut(BATCH))
         .for_each(|(((p, c), s), o)| {
-            for i in 0..p.len() {
-                let clip = *eye_rel_clip * (p[i] - eye).extend(1.0);
-                c[i] = clip;
-                let mut code = vp.outcode(clip);
-                if code == OUT_NONFINITE && p[i].is_finite() {
-                    code = vp.outcode64(transform64(p[i], eye, eye_rel_clip));
-                }
-                o[i] = code;
-                s[i] = if code == 0 {
-                    vp.project(clip)
-                } else {
-                    ScreenVertex::default()
-                };
+            let batch = Batch { p, c, s, o };
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: `uses_avx2()` is only true where the CPU has AVX2.
+                unsafe { transform_batch_avx2(batch, eye, eye_rel_clip, vp) };
+                return;
             }
+            let _ = avx2;
+            transform_batch(batch, eye, eye_rel_clip, vp);
         });
+}
+
+/// One batch of [`transform`]: positions in, clip coordinates, snapped vertices and outcodes
+/// out (equal lengths).
+struct Batch<'a> {
+    p: &'a [Vec3],
+    c: &'a mut [Vec4],
+    s: &'a mut [ScreenVertex],
+    o: &'a mut [u8],
+}
+
+/// [`transform_batch`] compiled for AVX2 (VEX encoding of glam's SSE arithmetic).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn transform_batch_avx2(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
+    transform_batch(b, eye, eye_rel_clip, vp)
+}
+
+#[inline(always)]
+fn transform_batch(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
+    for (((p, c), s), o) in
+        b.p.iter()
+            .zip(b.c.iter_mut())
+            .zip(b.s.iter_mut())
+            .zip(b.o.iter_mut())
+    {
+        let clip = *eye_rel_clip * (*p - eye).extend(1.0);
+        *c = clip;
+        let mut code = vp.outcode(clip);
+        if code == OUT_NONFINITE && p.is_finite() {
+            code = vp.outcode64(transform64(*p, eye, eye_rel_clip));
+        }
+        *o = code;
+        *s = if code == 0 {
+            vp.project(clip)
+        } else {
+            ScreenVertex::default()
+        };
+    }
 }
 
 #[cfg(test)]
