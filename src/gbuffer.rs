@@ -169,32 +169,39 @@ impl GBuffer {
                         continue;
                     }
                     let e = cache.get(first, tris, scene, layout, flat);
+                    let (i, px0, py) = (
+                        y * s + gx * 8,
+                        rect.x0 + (gx * 8) as i32,
+                        rect.y0 + y as i32,
+                    );
                     if let Some(c) = &e.flat {
-                        self.store8(y * s + gx * 8, c);
+                        self.store8::<F>(i, c, 0xff);
                     } else if let Some((a, d)) = &e.attr {
                         // Smooth normals: interpolate the 8 pixels together.
-                        self.write8::<F>(
-                            y * s + gx * 8,
-                            a,
-                            d,
-                            rect.x0 + (gx * 8) as i32,
-                            rect.y0 + y as i32,
-                        );
+                        self.write8::<F>(i, a, d, px0, py, 0xff);
                     }
                     continue;
                 }
-                for (l, &id) in ids.iter().enumerate() {
-                    let x = gx * crate::raster::LANES + l;
-                    let id = id as u32;
-                    if id == NO_TRIANGLE || x >= rect.w as usize {
-                        continue;
-                    }
-                    let i = y * s + x;
-                    let e = cache.get(id, tris, scene, layout, flat);
+                // Several triangles (or some background, or the image's right edge): the
+                // lanes of each triangle together, 8 wide, stored under their mask.
+                let lanes = F::I::from_wide(group);
+                let on_image = (rect.w as usize - gx * 8).min(8);
+                let mut todo = !lanes.cmp_eq(F::I::splat(NO_TRIANGLE as i32)).move_mask()
+                    & ((1u32 << on_image) - 1);
+                let (i, px0, py) = (
+                    y * s + gx * 8,
+                    rect.x0 + (gx * 8) as i32,
+                    rect.y0 + y as i32,
+                );
+                while todo != 0 {
+                    let id = ids[todo.trailing_zeros() as usize];
+                    let bits = lanes.cmp_eq(F::I::splat(id)).move_mask() & todo;
+                    todo &= !bits;
+                    let e = cache.get(id as u32, tris, scene, layout, flat);
                     if let Some(c) = &e.flat {
-                        self.store(i, c);
+                        self.store8::<F>(i, c, bits);
                     } else if let Some((a, d)) = &e.attr {
-                        self.store(i, &d.sample_px(a, rect.x0 + x as i32, rect.y0 + y as i32));
+                        self.write8::<F>(i, a, d, px0, py, bits);
                     }
                 }
             }
@@ -206,8 +213,16 @@ impl GBuffer {
     /// order, so every value equals the scalar one (the forward path, which is scalar, must
     /// match the deferred one to the bit).
     #[inline(always)]
-    fn write8<F: F8>(&mut self, i: usize, a: &TriAttr, d: &TriData<'_>, px0: i32, py: i32) {
-        use crate::shade::store8;
+    #[allow(clippy::too_many_arguments)]
+    fn write8<F: F8>(
+        &mut self,
+        i: usize,
+        a: &TriAttr,
+        d: &TriData<'_>,
+        px0: i32,
+        py: i32,
+        bits: u32,
+    ) {
         let layout = self.layout;
         let splat = F::splat;
         let one = F::splat(1.0);
@@ -228,17 +243,22 @@ impl GBuffer {
         };
         let rcp = one / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
         let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+        let mask = lane_mask::<F>(bits);
         let [n0, n1, n2] = &mut self.normal;
-        store8(n0, i, ok.blend(v[0] * rcp, F::splat(0.0)).to_array());
-        store8(n1, i, ok.blend(v[1] * rcp, F::splat(0.0)).to_array());
-        store8(n2, i, ok.blend(v[2] * rcp, F::splat(0.0)).to_array());
+        put8(n0, i, ok.blend(v[0] * rcp, F::splat(0.0)), mask, bits);
+        put8(n1, i, ok.blend(v[1] * rcp, F::splat(0.0)), mask, bits);
+        put8(n2, i, ok.blend(v[2] * rcp, F::splat(0.0)), mask, bits);
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
-                m.fill(d.material as u16);
+                for (l, m) in m.iter_mut().enumerate() {
+                    if bits >> l & 1 != 0 {
+                        *m = d.material as u16;
+                    }
+                }
             }
         }
         if layout.view_depth {
-            store8(&mut self.view_depth, i, w.to_array());
+            put8(&mut self.view_depth, i, w, mask, bits);
         }
         if layout.albedo {
             let (b0, b1, b2) = (b0.to_array(), b1.to_array(), b2.to_array());
@@ -249,38 +269,40 @@ impl GBuffer {
                 self.albedo[1][i + l] = al.y;
                 self.albedo[2][i + l] = al.z;
             };
-            if d.needs_lod() {
-                for l in 0..8 {
-                    let b = Vec3::new(b0[l], b1[l], b2[l]);
+            for l in (0..8).filter(|l| bits >> l & 1 != 0) {
+                let b = Vec3::new(b0[l], b1[l], b2[l]);
+                if d.needs_lod() {
                     put(l, d.albedo_lod(b, d.lod(a, px0 + l as i32, py)));
-                }
-            } else {
-                for l in 0..8 {
-                    put(l, d.albedo(Vec3::new(b0[l], b1[l], b2[l])));
+                } else {
+                    put(l, d.albedo(b));
                 }
             }
         }
     }
 
-    /// [`GBuffer::store`] of one sample to 8 consecutive pixels.
-    #[inline]
-    fn store8(&mut self, i: usize, s: &Sample) {
-        use crate::shade::store8;
+    /// [`GBuffer::store`] of one sample to the pixels `i + l` of the set lanes `l` of `bits`.
+    #[inline(always)]
+    fn store8<F: F8>(&mut self, i: usize, s: &Sample, bits: u32) {
         let layout = self.layout;
+        let mask = lane_mask::<F>(bits);
         for k in 0..3 {
-            store8(&mut self.normal[k], i, [s.normal[k]; 8]);
+            put8(&mut self.normal[k], i, F::splat(s.normal[k]), mask, bits);
         }
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
-                m.fill(s.material as u16);
+                for (l, m) in m.iter_mut().enumerate() {
+                    if bits >> l & 1 != 0 {
+                        *m = s.material as u16;
+                    }
+                }
             }
         }
         if layout.view_depth {
-            store8(&mut self.view_depth, i, [s.view_depth; 8]);
+            put8(&mut self.view_depth, i, F::splat(s.view_depth), mask, bits);
         }
         if layout.albedo {
             for k in 0..3 {
-                store8(&mut self.albedo[k], i, [s.albedo[k]; 8]);
+                put8(&mut self.albedo[k], i, F::splat(s.albedo[k]), mask, bits);
             }
         }
     }
@@ -478,6 +500,30 @@ fn sample_filtered(filter: Filter, tex: &crate::scene::Texture, uv: Vec2, lod: f
 #[inline]
 pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
     TriData::new(scene, layout, src).sample(b, w)
+}
+
+/// The lanes of `bits` (bit `l` = lane `l`) as a float lane mask.
+#[inline(always)]
+fn lane_mask<F: F8>(bits: u32) -> F {
+    let b = F::I::new([1, 2, 4, 8, 16, 32, 64, 128]);
+    (F::I::splat(bits as i32) & b).cmp_eq(b).to_bits()
+}
+
+/// Stores `v` into `plane[i..i + 8]` in the lanes of `bits` (`mask` the same as a lane mask),
+/// keeping the others.
+#[inline(always)]
+fn put8<F: F8>(plane: &mut [f32], i: usize, v: F, mask: F, bits: u32) {
+    let Some(dst) = plane
+        .get_mut(i..i + 8)
+        .and_then(|d| <&mut [f32; 8]>::try_from(d).ok())
+    else {
+        return;
+    };
+    *dst = if bits == 0xff {
+        v.to_array()
+    } else {
+        mask.blend(v, F::new(*dst)).to_array()
+    };
 }
 
 /// The attribute set-ups of the last two triangles [`GBuffer::fill`] met: neighbouring pixels
