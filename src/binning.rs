@@ -425,13 +425,17 @@ pub fn counting_sort(pairs: &[(u32, u32)], n: usize, start: &mut Vec<u32>, list:
     }
     list.clear();
     list.resize(pairs.len(), 0);
-    // Fill with a running cursor per key: reuse the offsets shifted by one slot.
-    let mut fill: Vec<u32> = start[..n].to_vec();
+    // `start[k]` is key k's running cursor; afterwards it holds key k's end, which is key
+    // k + 1's start, so shifting by one slot restores the starts (no scratch allocation).
     for &(k, v) in pairs {
-        let f = &mut fill[k as usize];
+        let f = &mut start[k as usize];
         list[*f as usize] = v;
         *f += 1;
     }
+    for i in (1..=n).rev() {
+        start[i] = start[i - 1];
+    }
+    start[0] = 0;
 }
 
 #[cfg(test)]

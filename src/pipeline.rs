@@ -202,6 +202,8 @@ pub struct Renderer {
     chunks: Vec<ChunkBins>,
     lights: FrameLights,
     workers: Workers,
+    /// Per-material set-up flags of the current frame (kept for its allocation).
+    mat_flags: Vec<u32>,
 }
 
 /// The tile phase's scratch, one per pool thread, kept across frames so a steady stream of
@@ -378,6 +380,7 @@ impl Renderer {
             chunks: Vec::new(),
             lights: FrameLights::default(),
             workers,
+            mat_flags: Vec::new(),
         })
     }
 
@@ -441,7 +444,8 @@ impl Renderer {
                 &shifts[..n_shifts],
                 &transparent_ns,
             );
-            let tiles = split_target(&mut target, &grid);
+            let mut rows = split_target(&mut target, &grid);
+            let tiles = rows.tiles();
             let size = grid.tile as usize;
             let workers = &self.workers;
             tiles
@@ -533,7 +537,8 @@ impl Renderer {
                 &shifts,
                 &transparent_ns,
             );
-            let tiles = split_target(&mut target, &grid);
+            let mut rows = split_target(&mut target, &grid);
+            let tiles = rows.tiles();
             let size = grid.tile as usize;
             let want_view = view_out.is_some();
             let views: Vec<Vec<f32>> = tiles
@@ -725,15 +730,13 @@ impl Renderer {
         if self.chunks.len() < n_chunks {
             self.chunks.resize_with(n_chunks, ChunkBins::default);
         }
-        let mat_flags: Vec<u32> = scene
-            .materials
-            .iter()
-            .map(|m| {
-                let cutout = m.alpha_map.is_some() && scene.texcoords.is_some();
-                (if cutout { FLAG_ALPHA_TEST } else { 0 })
-                    | (if m.opacity < 1.0 { FLAG_TRANSPARENT } else { 0 })
-            })
-            .collect();
+        let mut mat_flags = std::mem::take(&mut self.mat_flags);
+        mat_flags.clear();
+        mat_flags.extend(scene.materials.iter().map(|m| {
+            let cutout = m.alpha_map.is_some() && scene.texcoords.is_some();
+            (if cutout { FLAG_ALPHA_TEST } else { 0 })
+                | (if m.opacity < 1.0 { FLAG_TRANSPARENT } else { 0 })
+        }));
         let verts = &self.verts;
         let fp = FrontParams {
             vp,
@@ -753,6 +756,7 @@ impl Renderer {
                 front_end(chunk, scene, lo..hi, verts, &fp);
             });
         stats.front_time = t1.elapsed();
+        self.mat_flags = mat_flags;
         for c in &self.chunks[..n_chunks] {
             stats.front += c.stats;
         }
@@ -992,7 +996,7 @@ fn front_end_impl(
 
 /// The tile phase of one tile: per sample position the opaque pass (deferred or forward) and
 /// the transparent pass, then the resolve.
-fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
+fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
     #[cfg(target_arch = "x86_64")]
     if c.avx2 {
         // SAFETY: `c.avx2` is only true where `has_avx2()` found the CPU to have AVX2, all
@@ -1010,13 +1014,13 @@ fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
+unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
     run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
 }
 
 /// [`run_tile`] in the lanes `F`.
 #[inline(always)]
-fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
+fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
     let tile = tt.index;
     let rect = c.grid.rect(tile);
     // Nothing binned here: the background, written straight to the target.
@@ -1321,7 +1325,7 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
 /// background's by it.
 fn resolve(
     wk: &mut TileWorker,
-    tt: &mut TileTarget<'_>,
+    tt: &mut TileTarget<'_, '_>,
     c: &TileCtx<'_>,
     depth: Option<&[f32]>,
     coverage_alpha: bool,
@@ -1386,7 +1390,12 @@ fn resolve(
 
 /// The depth part of [`resolve`]: the tile's depth (or `depth`, if given) into the target's
 /// depth rows, if it has any.
-fn resolve_depth(wk: &TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>, depth: Option<&[f32]>) {
+fn resolve_depth(
+    wk: &TileWorker,
+    tt: &mut TileTarget<'_, '_>,
+    c: &TileCtx<'_>,
+    depth: Option<&[f32]>,
+) {
     let size = c.grid.tile as usize;
     if let Some(out) = tt.depth.as_mut() {
         let tile_depth: &[f32] = depth.unwrap_or(bytemuck::cast_slice(&wk.raster.depth));

@@ -217,50 +217,72 @@ pub fn load_mask(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<bool>)> {
 }
 
 /// One tile's rows of the target.
-pub struct TileTarget<'a> {
+pub struct TileTarget<'r, 'a> {
     /// Tile index (row-major).
     pub index: usize,
     /// Colour rows of the tile's on-target pixels.
-    pub color: Vec<&'a mut [[u8; 4]]>,
+    pub color: &'r mut [&'a mut [[u8; 4]]],
     /// Depth rows, if the target has depth.
-    pub depth: Option<Vec<&'a mut [f32]>>,
+    pub depth: Option<&'r mut [&'a mut [f32]]>,
 }
 
-fn split_rows<'a, T>(buf: &'a mut [T], grid: &TileGrid, out: &mut [Vec<&'a mut [T]>]) {
+/// Every tile's rows of a target, tile-major (`tile` slots per tile, the ones below the
+/// target's bottom empty): two flat lists for the whole frame instead of a list per tile.
+pub struct TileRows<'a> {
+    grid: TileGrid,
+    color: Vec<&'a mut [[u8; 4]]>,
+    depth: Option<Vec<&'a mut [f32]>>,
+}
+
+impl<'a> TileRows<'a> {
+    /// The tiles' targets, in tile order.
+    pub fn tiles(&mut self) -> Vec<TileTarget<'_, 'a>> {
+        let (ts, grid) = (self.grid.tile as usize, self.grid);
+        let rows_of = |index: usize| {
+            let ty = index / grid.tiles_x as usize;
+            (grid.height as usize - ty * ts).min(ts)
+        };
+        let mut depth = self.depth.as_mut().map(|d| d.chunks_mut(ts));
+        self.color
+            .chunks_mut(ts)
+            .enumerate()
+            .map(|(index, color)| {
+                let rows = rows_of(index);
+                TileTarget {
+                    index,
+                    color: &mut color[..rows],
+                    depth: depth
+                        .as_mut()
+                        .and_then(|d| d.next())
+                        .map(|d| &mut d[..rows]),
+                }
+            })
+            .collect()
+    }
+}
+
+fn split_rows<'a, T>(buf: &'a mut [T], grid: &TileGrid) -> Vec<&'a mut [T]> {
     let (w, ts) = (grid.width as usize, grid.tile as usize);
+    let mut out: Vec<&'a mut [T]> = Vec::with_capacity(grid.count() * ts);
+    out.resize_with(grid.count() * ts, || &mut []);
     for (y, row) in buf.chunks_mut(w).enumerate() {
-        let ty = y / ts;
+        let (ty, ry) = (y / ts, y % ts);
         let mut rest = row;
         for tx in 0..grid.tiles_x as usize {
             let take = ts.min(rest.len());
             let (head, tail) = rest.split_at_mut(take);
-            out[ty * grid.tiles_x as usize + tx].push(head);
+            out[(ty * grid.tiles_x as usize + tx) * ts + ry] = head;
             rest = tail;
         }
     }
+    out
 }
 
 /// Splits a target into disjoint per-tile row slices.
-pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Vec<TileTarget<'a>> {
-    let n = grid.count();
-    let mut color: Vec<Vec<&'a mut [[u8; 4]]>> = (0..n)
-        .map(|_| Vec::with_capacity(grid.tile as usize))
-        .collect();
-    split_rows(t.color, grid, &mut color);
-    let mut depth: Option<Vec<Vec<&'a mut [f32]>>> = t.depth.as_deref_mut().map(|d| {
-        let mut v: Vec<Vec<&'a mut [f32]>> = (0..n)
-            .map(|_| Vec::with_capacity(grid.tile as usize))
-            .collect();
-        split_rows(d, grid, &mut v);
-        v
-    });
-    color
-        .into_iter()
-        .enumerate()
-        .map(|(index, color)| TileTarget {
-            index,
-            color,
-            depth: depth.as_mut().map(|d| std::mem::take(&mut d[index])),
-        })
-        .collect()
+pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> TileRows<'a> {
+    TileRows {
+        grid: *grid,
+        color: split_rows(t.color, grid),
+        depth: t.depth.as_deref_mut().map(|d| split_rows(d, grid)),
+    }
 }
