@@ -3,7 +3,7 @@
 //! thread-count determinism.
 
 mod support;
-use support::{checker_ground, render_with, unlit};
+use support::{checker_ground, differing_pixels, render_with, unlit};
 use tegula::glam::{Vec2, Vec3};
 use tegula::pipeline::Shading;
 use tegula::scene::SceneBuilder;
@@ -196,7 +196,7 @@ fn forward_and_deferred_agree_to_the_byte_with_every_filter() {
             };
             let d = render_with(s, cam, 256, 192, o(Shading::Deferred));
             let f = render_with(s, cam, 256, 192, o(Shading::Forward));
-            let differ = d.color.iter().zip(&f.color).filter(|(a, b)| a != b).count();
+            let differ = differing_pixels(&d, &f);
             assert_eq!(differ, 0, "{name} {}: {differ} px differ", filter.name());
         }
     }

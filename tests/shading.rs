@@ -49,7 +49,7 @@ fn forward_equals_deferred_on_opaque_scenes() {
         // A width that is no multiple of 8: the right edge's 8-pixel groups are cut.
         let d = render_with(&s, &cam, 317, 203, opts(Shading::Deferred));
         let f = render_with(&s, &cam, 317, 203, opts(Shading::Forward));
-        let differ = d.color.iter().zip(&f.color).filter(|(a, b)| a != b).count();
+        let differ = differing_pixels(&d, &f);
         assert_eq!(differ, 0, "{name}: {differ} pixels differ");
         assert!(d.depth == f.depth, "{name}: depth");
     }
@@ -75,12 +75,7 @@ fn light_culling_never_drops_a_light_that_reaches_a_pixel() {
                 ..opts(Shading::Deferred)
             };
             let culled = render_with(&s, &cam, 320, 200, o);
-            let differ = reference
-                .color
-                .iter()
-                .zip(&culled.color)
-                .filter(|(a, b)| a != b)
-                .count();
+            let differ = differing_pixels(&reference, &culled);
             assert_eq!(differ, 0, "{name}, clustered {cluster}, tile {tile}: {differ} pixels differ from unculled shading");
         }
     }

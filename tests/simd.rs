@@ -99,12 +99,7 @@ fn avx2_and_baseline_render_the_same_bytes() {
                     ..o.clone()
                 },
             );
-            let differ = auto
-                .color
-                .iter()
-                .zip(&baseline.color)
-                .filter(|(a, b)| a != b)
-                .count();
+            let differ = differing_pixels(&auto, &baseline);
             assert_eq!(differ, 0, "{name}, {knob}: {differ} pixels differ");
             let bits =
                 |d: &Option<Vec<f32>>| d.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();

@@ -50,6 +50,11 @@ pub fn render(s: &Scene, cam: &Camera, w: u32, h: u32, threads: usize, tile: u32
     render_with(s, cam, w, h, o)
 }
 
+/// How many pixels two frames' colours differ in.
+pub fn differing_pixels(a: &Framebuffer, b: &Framebuffer) -> usize {
+    a.color.iter().zip(&b.color).filter(|(x, y)| x != y).count()
+}
+
 /// Renders a `w × h` frame with depth under options `o`.
 pub fn render_with(s: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) -> Framebuffer {
     let mut r = Renderer::new(o).expect("renderer");
