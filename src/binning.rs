@@ -410,6 +410,19 @@ impl<'a> FrameTris<'a> {
             attr_from_corners(sv, &self.vp, id).map(|a| self.shift_attr(a))
         }
     }
+
+    /// The source triangle of visibility id `id`, without the attribute set-up
+    /// ([`FrameTris::attr`]'s `src`, for flat shading, which needs no weights).
+    #[inline(always)]
+    pub fn source(&self, id: u32) -> Option<u32> {
+        if id & STORED != 0 {
+            let chunk = ((id & !STORED) >> CHUNK_LOCAL_BITS) as usize;
+            let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
+            Some(self.chunks.get(chunk)?.attrs.get(local as usize)?.src)
+        } else {
+            ((id as usize) < self.scene.triangles.len()).then_some(id)
+        }
+    }
 }
 
 /// Stable counting sort of `(key, value)` pairs by key into CSR form (`start` has `n + 1`

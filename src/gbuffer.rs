@@ -567,14 +567,26 @@ impl<'a> AttrCache<'a> {
         if self.e[0].id != id {
             self.e.swap(0, 1);
             if self.e[0].id != id {
-                let attr = tris
-                    .attr(id)
-                    .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
-                let flat = match (&attr, flat) {
-                    (Some((_, d)), true) => Some(d.sample(Vec3::ZERO, 0.0)),
-                    _ => None,
+                self.e[0] = if flat {
+                    // One sample for the whole triangle: no weights, so no attribute set-up.
+                    let flat = tris.source(id).map(|src| {
+                        TriData::new(scene, layout, src as usize).sample(Vec3::ZERO, 0.0)
+                    });
+                    AttrEntry {
+                        id,
+                        attr: None,
+                        flat,
+                    }
+                } else {
+                    let attr = tris
+                        .attr(id)
+                        .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
+                    AttrEntry {
+                        id,
+                        attr,
+                        flat: None,
+                    }
                 };
-                self.e[0] = AttrEntry { id, attr, flat };
             }
         }
         &self.e[0]
