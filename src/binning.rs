@@ -137,6 +137,16 @@ pub fn stored_id(chunk: usize, local: u32) -> u32 {
     STORED | ((chunk as u32) << CHUNK_LOCAL_BITS) | local
 }
 
+/// The chunk and chunk-local index of a [`stored_id`].
+#[inline(always)]
+fn stored_parts(id: u32) -> (usize, usize) {
+    let id = id & !STORED;
+    (
+        (id >> CHUNK_LOCAL_BITS) as usize,
+        (id & ((1 << CHUNK_LOCAL_BITS) - 1)) as usize,
+    )
+}
+
 /// One chunk's bins and stored set-up triangles.
 #[derive(Default, Debug)]
 pub struct ChunkBins {
@@ -362,9 +372,7 @@ impl<'a> FrameTris<'a> {
         }
     }
 
-    /// Starts loading what [`FrameTris::setup`] of entry `r` will read: the stored set-up, or
-    /// (by reference) the triangle's vertex indices. Issue it well ahead of
-    /// [`FrameTris::prefetch_vertices`] for the same entry, which reads those indices.
+    /// Starts loading what [`FrameTris::setup`] of entry `r` will read.
     #[inline(always)]
     pub fn prefetch(&self, chunk: usize, r: TriRef) {
         if r & STORED != 0 {
@@ -377,17 +385,6 @@ impl<'a> FrameTris<'a> {
             }
         } else if let Some(t) = self.scene.triangles.get(r as usize) {
             crate::pipeline::prefetch(t);
-        }
-    }
-
-    /// Starts loading the snapped vertices of by-reference entry `r` (reads its indices, so
-    /// they should be in cache by now, from an earlier [`FrameTris::prefetch`]).
-    #[inline(always)]
-    pub fn prefetch_vertices(&self, r: TriRef) {
-        if r & STORED != 0 {
-            return;
-        }
-        if let Some(t) = self.scene.triangles.get(r as usize) {
             for &i in t {
                 if let Some(v) = self.verts.screen.get(i as usize) {
                     crate::pipeline::prefetch(v);
@@ -400,9 +397,8 @@ impl<'a> FrameTris<'a> {
     #[inline(always)]
     pub fn attr(&self, id: u32) -> Option<TriAttr> {
         if id & STORED != 0 {
-            let chunk = ((id & !STORED) >> CHUNK_LOCAL_BITS) as usize;
-            let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
-            let a = self.chunks.get(chunk)?.attrs.get(local as usize).copied()?;
+            let (chunk, local) = stored_parts(id);
+            let a = self.chunks.get(chunk)?.attrs.get(local).copied()?;
             Some(self.shift_attr(a))
         } else {
             let t = self.scene.triangles.get(id as usize)?;
@@ -416,9 +412,8 @@ impl<'a> FrameTris<'a> {
     #[inline(always)]
     pub fn source(&self, id: u32) -> Option<u32> {
         if id & STORED != 0 {
-            let chunk = ((id & !STORED) >> CHUNK_LOCAL_BITS) as usize;
-            let local = id & ((1 << CHUNK_LOCAL_BITS) - 1);
-            Some(self.chunks.get(chunk)?.attrs.get(local as usize)?.src)
+            let (chunk, local) = stored_parts(id);
+            Some(self.chunks.get(chunk)?.attrs.get(local)?.src)
         } else {
             ((id as usize) < self.scene.triangles.len()).then_some(id)
         }

@@ -162,18 +162,19 @@ impl GBuffer {
                 let group = raster.vis[y * gpr + gx];
                 let ids = group.to_array();
                 let first = ids[0] as u32;
-                // Eight pixels of one triangle (or none): skip, or eight-wide stores when flat.
+                // Eight pixels of one triangle (or none): skip, or one 8-wide pass. A fast path
+                // the masked loop below would also cover, at 7% more instructions per frame.
                 let same = F::I::from_wide(group).cmp_eq(F::I::splat(ids[0])).all();
+                if same && first == NO_TRIANGLE {
+                    continue;
+                }
+                let (i, px0, py) = (
+                    y * s + gx * 8,
+                    rect.x0 + (gx * 8) as i32,
+                    rect.y0 + y as i32,
+                );
                 if same && gx * 8 + 8 <= rect.w as usize {
-                    if first == NO_TRIANGLE {
-                        continue;
-                    }
                     let e = cache.get(first, tris, scene, layout, flat);
-                    let (i, px0, py) = (
-                        y * s + gx * 8,
-                        rect.x0 + (gx * 8) as i32,
-                        rect.y0 + y as i32,
-                    );
                     if let Some(c) = &e.flat {
                         self.store8::<F>(i, c, 0xff);
                     } else if let Some((a, d)) = &e.attr {
@@ -188,11 +189,6 @@ impl GBuffer {
                 let on_image = (rect.w as usize - gx * 8).min(8);
                 let mut todo = !lanes.cmp_eq(F::I::splat(NO_TRIANGLE as i32)).move_mask()
                     & ((1u32 << on_image) - 1);
-                let (i, px0, py) = (
-                    y * s + gx * 8,
-                    rect.x0 + (gx * 8) as i32,
-                    rect.y0 + y as i32,
-                );
                 while todo != 0 {
                     let id = ids[todo.trailing_zeros() as usize];
                     let bits = lanes.cmp_eq(F::I::splat(id)).move_mask() & todo;

@@ -1124,13 +1124,8 @@ fn draw_tile<F: F8>(
             for (ci, chunk) in c.tris.chunks.iter().enumerate() {
                 let bin = chunk.bin(tile);
                 for (k, &r) in bin.iter().enumerate() {
-                    // Two stages: the entry's triangle far ahead, its vertices (which need the
-                    // triangle's indices) nearer.
-                    if let Some(&ahead) = bin.get(k + 2 * PREFETCH_AHEAD) {
-                        c.tris.prefetch(ci, ahead);
-                    }
                     if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
-                        c.tris.prefetch_vertices(ahead);
+                        c.tris.prefetch(ci, ahead);
                     }
                     if let Some((t, id)) = c.tris.setup(ci, r) {
                         wk.raster.draw_v::<F>(&rect, &t, id, c.tris);
