@@ -522,13 +522,17 @@ fn put8<F: F8>(plane: &mut [f32], i: usize, v: F, mask: F, bits: u32) {
     };
 }
 
-/// The attribute set-ups of the last two triangles [`GBuffer::fill`] met: neighbouring pixels
-/// mostly share a triangle, and along an edge they alternate between two, which a one-entry
-/// cache would set up again at every switch.
+/// The attribute set-ups of the triangles [`GBuffer::fill`] met in this tile, direct-mapped
+/// by the low bits of the visibility id. A tile's row of pixels crosses several triangles and
+/// the next row crosses them again, so a cache of the last one or two would set each one up
+/// again on every row; a tile's triangles come in submission order, so their ids are mostly
+/// consecutive and rarely share a slot.
 struct AttrCache<'a> {
-    /// Most recent first.
-    e: [AttrEntry<'a>; 2],
+    e: [AttrEntry<'a>; CACHE_SLOTS],
 }
+
+/// Slots of [`AttrCache`] (a power of two).
+const CACHE_SLOTS: usize = 32;
 
 struct AttrEntry<'a> {
     id: u32,
@@ -539,13 +543,12 @@ struct AttrEntry<'a> {
 
 impl Default for AttrCache<'_> {
     fn default() -> Self {
-        let none = || AttrEntry {
-            id: NO_TRIANGLE,
-            attr: None,
-            flat: None,
-        };
         AttrCache {
-            e: [none(), none()],
+            e: std::array::from_fn(|_| AttrEntry {
+                id: NO_TRIANGLE,
+                attr: None,
+                flat: None,
+            }),
         }
     }
 }
@@ -560,32 +563,30 @@ impl<'a> AttrCache<'a> {
         layout: GBufferLayout,
         flat: bool,
     ) -> &AttrEntry<'a> {
-        if self.e[0].id != id {
-            self.e.swap(0, 1);
-            if self.e[0].id != id {
-                self.e[0] = if flat {
-                    // One sample for the whole triangle: no weights, so no attribute set-up.
-                    let flat = tris.source(id).map(|src| {
-                        TriData::new(scene, layout, src as usize).sample(Vec3::ZERO, 0.0)
-                    });
-                    AttrEntry {
-                        id,
-                        attr: None,
-                        flat,
-                    }
-                } else {
-                    let attr = tris
-                        .attr(id)
-                        .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
-                    AttrEntry {
-                        id,
-                        attr,
-                        flat: None,
-                    }
-                };
-            }
+        let e = &mut self.e[id as usize & (CACHE_SLOTS - 1)];
+        if e.id != id {
+            *e = if flat {
+                // One sample for the whole triangle: no weights, so no attribute set-up.
+                let flat = tris
+                    .source(id)
+                    .map(|src| TriData::new(scene, layout, src as usize).sample(Vec3::ZERO, 0.0));
+                AttrEntry {
+                    id,
+                    attr: None,
+                    flat,
+                }
+            } else {
+                let attr = tris
+                    .attr(id)
+                    .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
+                AttrEntry {
+                    id,
+                    attr,
+                    flat: None,
+                }
+            };
         }
-        &self.e[0]
+        e
     }
 }
 
