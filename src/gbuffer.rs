@@ -492,6 +492,24 @@ fn sample_filtered(filter: Filter, tex: &crate::scene::Texture, uv: Vec2, lod: f
     }
 }
 
+/// [`TriData::sample`] of flat-shaded triangle `src` where the layout has no albedo channel
+/// (what [`GBuffer::fill`] stores for every pixel of it), reading only its face normal and
+/// material: not its corners, which only a texture would need. `None` for a scene with vertex
+/// normals or a triangle it does not have.
+#[inline(always)]
+fn flat_sample(scene: &Scene, layout: GBufferLayout, src: usize) -> Option<Sample> {
+    let Normals::PerTriangle(nf) = &scene.normals else {
+        return None;
+    };
+    let m = scene.material_of(src);
+    Some(Sample {
+        normal: nf.get(src)?.normalize_or_zero(),
+        albedo: scene.materials.get(m as usize)?.diffuse,
+        material: if layout.material { m } else { 0 },
+        view_depth: 0.0,
+    })
+}
+
 /// [`TriData::sample`] of triangle `src` in one call.
 #[inline]
 pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
@@ -569,7 +587,7 @@ impl<'a> AttrCache<'a> {
                 // One sample for the whole triangle: no weights, so no attribute set-up.
                 let flat = tris
                     .source(id)
-                    .map(|src| TriData::new(scene, layout, src as usize).sample(Vec3::ZERO, 0.0));
+                    .and_then(|src| flat_sample(scene, layout, src as usize));
                 AttrEntry {
                     id,
                     attr: None,
