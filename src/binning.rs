@@ -9,7 +9,9 @@
 
 use crate::limits::CHUNK_LOCAL_BITS;
 use crate::scene::Scene;
-use crate::setup::{attr_from_corners, classify, raster_setup, SetupVertex, TriAttr, TriSetup};
+use crate::setup::{
+    attr_from_corners, classify_binned, raster_setup, SetupVertex, TriAttr, TriSetup,
+};
 use crate::vertex::{Vertices, Viewport};
 
 /// The screen's division into square tiles.
@@ -352,11 +354,13 @@ impl<'a> FrameTris<'a> {
         ])
     }
 
+    /// The classification of source triangle `src`, which the front end binned (so it
+    /// passed [`classify`](crate::setup::classify) with these corners, this viewport and this culling).
     #[inline(always)]
     fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
         let t = self.scene.triangles.get(src as usize)?;
         let sv = self.corners(t)?;
-        classify(sv, &self.vp, self.cull_back).ok()
+        Some(classify_binned(sv, &self.vp))
     }
 
     /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.

@@ -265,17 +265,42 @@ pub fn classify(
     vp: &Viewport,
     cull_back: bool,
 ) -> Result<Classified, Rejected> {
+    let c = orient(v, vp);
+    if c.area == 0 {
+        return Err(Rejected::Degenerate);
+    }
+    if cull_back && !c.front {
+        return Err(Rejected::BackFace);
+    }
+    let [x0, y0, x1, y1] = c.bbox;
+    if x0 > x1 || y0 > y1 {
+        return Err(Rejected::NoSamples);
+    }
+    let finite = |s: &ScreenVertex| s.z.is_finite() && s.inv_w.is_finite() && s.inv_w > 0.0;
+    if !c.v.iter().all(|v| finite(&v.s)) {
+        return Err(Rejected::NonFinite);
+    }
+    Ok(c)
+}
+
+/// [`classify`] of a triangle that already passed it this frame (one binned by reference,
+/// set up again in its tiles): the same corners and viewport give the same result, so the
+/// checks are not repeated. A triangle that would fail them gets a meaningless but harmless
+/// set-up (no memory is touched outside the tile either way).
+#[inline(always)]
+pub fn classify_binned(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
+    orient(v, vp)
+}
+
+/// Area, orientation (corners re-ordered so the area is positive) and the pixel box, which
+/// may be empty.
+#[inline(always)]
+fn orient(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
     let [v0, mut v1, mut v2] = v;
     let area = (v1.s.x as i64 - v0.s.x as i64) * (v2.s.y as i64 - v0.s.y as i64)
         - (v2.s.x as i64 - v0.s.x as i64) * (v1.s.y as i64 - v0.s.y as i64);
-    if area == 0 {
-        return Err(Rejected::Degenerate);
-    }
     // y points down, so counter-clockwise on screen has negative area here.
     let front = area < 0;
-    if cull_back && !front {
-        return Err(Rejected::BackFace);
-    }
     let area = if front {
         std::mem::swap(&mut v1, &mut v2);
         -area
@@ -297,19 +322,12 @@ pub fn classify(
     let x1 = (vp.cx + ((xmax - half) >> bits)).min(vp.width as i32 - 1);
     let y0 = (vp.cy + ceil_shr(ymin - half, bits)).max(0);
     let y1 = (vp.cy + ((ymax - half) >> bits)).min(vp.height as i32 - 1);
-    if x0 > x1 || y0 > y1 {
-        return Err(Rejected::NoSamples);
-    }
-    let finite = |s: &ScreenVertex| s.z.is_finite() && s.inv_w.is_finite() && s.inv_w > 0.0;
-    if !(finite(&v0.s) && finite(&v1.s) && finite(&v2.s)) {
-        return Err(Rejected::NonFinite);
-    }
-    Ok(Classified {
+    Classified {
         v: [v0, v1, v2],
         area,
         front,
         bbox: [x0, y0, x1, y1],
-    })
+    }
 }
 
 /// Linear functions of the pixel position through the three corners' values.
