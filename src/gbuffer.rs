@@ -174,12 +174,11 @@ impl GBuffer {
                     rect.y0 + y as i32,
                 );
                 if same && gx * 8 + 8 <= rect.w as usize {
-                    let e = cache.get(first, tris, scene, layout, flat);
-                    if let Some(c) = &e.flat {
-                        self.store8::<F>(i, c, 0xff);
-                    } else if let Some((a, d)) = &e.attr {
+                    match cache.get(first, tris, scene, layout, flat) {
+                        Cached::Flat(c) => self.store8::<F>(i, c, 0xff),
                         // Smooth normals: interpolate the 8 pixels together.
-                        self.write8::<F>(i, a, d, px0, py, 0xff);
+                        Cached::Attr(a, d) => self.write8::<F>(i, a, d, px0, py, 0xff),
+                        Cached::None => {}
                     }
                     continue;
                 }
@@ -193,11 +192,10 @@ impl GBuffer {
                     let id = ids[todo.trailing_zeros() as usize];
                     let bits = lanes.cmp_eq(F::I::splat(id)).move_mask() & todo;
                     todo &= !bits;
-                    let e = cache.get(id as u32, tris, scene, layout, flat);
-                    if let Some(c) = &e.flat {
-                        self.store8::<F>(i, c, bits);
-                    } else if let Some((a, d)) = &e.attr {
-                        self.write8::<F>(i, a, d, px0, py, bits);
+                    match cache.get(id as u32, tris, scene, layout, flat) {
+                        Cached::Flat(c) => self.store8::<F>(i, c, bits),
+                        Cached::Attr(a, d) => self.write8::<F>(i, a, d, px0, py, bits),
+                        Cached::None => {}
                     }
                 }
             }
@@ -546,32 +544,41 @@ fn put8<F: F8>(plane: &mut [f32], i: usize, v: F, mask: F, bits: u32) {
 /// again on every row; a tile's triangles come in submission order, so their ids are mostly
 /// consecutive and rarely share a slot.
 struct AttrCache<'a> {
-    e: [AttrEntry<'a>; CACHE_SLOTS],
+    /// The visibility id each slot holds ([`NO_TRIANGLE`]: none yet).
+    ids: [u32; CACHE_SLOTS],
+    /// Flat-shaded scenes: the one sample of each triangle. Kept apart from `attr`, so a
+    /// miss writes 32 bytes rather than a whole set-up.
+    flat: [Option<Sample>; CACHE_SLOTS],
+    attr: [Option<(TriAttr, TriData<'a>)>; CACHE_SLOTS],
 }
 
-/// Slots of [`AttrCache`] (a power of two).
+/// Slots of [`AttrCache`] (a power of two). 32 measured best of 8 to 64: fewer share slots
+/// on big meshes, more cost their set-up per tile on small scenes.
 const CACHE_SLOTS: usize = 32;
 
-struct AttrEntry<'a> {
-    id: u32,
-    attr: Option<(TriAttr, TriData<'a>)>,
-    /// The one sample every pixel of a flat-shaded triangle gets, when the layout allows it.
-    flat: Option<Sample>,
+/// What [`AttrCache::get`] found for a triangle.
+enum Cached<'e, 'a> {
+    /// The sample every pixel of a flat-shaded triangle gets.
+    Flat(&'e Sample),
+    /// The attribute set-up and corner data to interpolate.
+    Attr(&'e TriAttr, &'e TriData<'a>),
+    /// An id that names no triangle.
+    None,
 }
 
 impl Default for AttrCache<'_> {
     fn default() -> Self {
         AttrCache {
-            e: std::array::from_fn(|_| AttrEntry {
-                id: NO_TRIANGLE,
-                attr: None,
-                flat: None,
-            }),
+            ids: [NO_TRIANGLE; CACHE_SLOTS],
+            flat: [None; CACHE_SLOTS],
+            attr: std::array::from_fn(|_| None),
         }
     }
 }
 
 impl<'a> AttrCache<'a> {
+    /// The cached data of triangle `id`, set up on a miss: the flat sample where `flat` (no
+    /// weights, so no attribute set-up), else the attribute set-up.
     #[inline(always)]
     fn get(
         &mut self,
@@ -580,31 +587,31 @@ impl<'a> AttrCache<'a> {
         scene: &'a Scene,
         layout: GBufferLayout,
         flat: bool,
-    ) -> &AttrEntry<'a> {
-        let e = &mut self.e[id as usize & (CACHE_SLOTS - 1)];
-        if e.id != id {
-            *e = if flat {
-                // One sample for the whole triangle: no weights, so no attribute set-up.
-                let flat = tris
+    ) -> Cached<'_, 'a> {
+        let k = id as usize & (CACHE_SLOTS - 1);
+        let miss = self.ids[k] != id;
+        self.ids[k] = id;
+        if flat {
+            if miss {
+                self.flat[k] = tris
                     .source(id)
                     .and_then(|src| flat_sample(scene, layout, src as usize));
-                AttrEntry {
-                    id,
-                    attr: None,
-                    flat,
-                }
-            } else {
-                let attr = tris
+            }
+            match &self.flat[k] {
+                Some(s) => Cached::Flat(s),
+                None => Cached::None,
+            }
+        } else {
+            if miss {
+                self.attr[k] = tris
                     .attr(id)
                     .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
-                AttrEntry {
-                    id,
-                    attr,
-                    flat: None,
-                }
-            };
+            }
+            match &self.attr[k] {
+                Some((a, d)) => Cached::Attr(a, d),
+                None => Cached::None,
+            }
         }
-        e
     }
 }
 
