@@ -8,6 +8,7 @@
 #[cfg(test)]
 use crate::limits::SUBPIXEL_ONE;
 use crate::limits::{GUARD_BAND_MARGIN_PX, GUARD_BAND_PX, SUBPIXEL_BITS};
+use crate::simd::{F8, I8};
 use glam::{DVec4, Mat4, Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -398,36 +399,123 @@ struct Batch<'a> {
     o: &'a mut [u8],
 }
 
-/// [`transform_batch`] compiled for AVX2 (VEX encoding of glam's SSE arithmetic).
+/// [`transform_batch`] in AVX2 lanes.
 ///
 /// # Safety
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn transform_batch_avx2(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
-    transform_batch(b, eye, eye_rel_clip, vp)
+    transform_batch_v::<crate::simd::avx2::F>(b, eye, eye_rel_clip, vp)
 }
 
 #[inline(always)]
 fn transform_batch(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
-    for (((p, c), s), o) in
-        b.p.iter()
-            .zip(b.c.iter_mut())
-            .zip(b.s.iter_mut())
-            .zip(b.o.iter_mut())
-    {
-        let clip = *eye_rel_clip * (*p - eye).extend(1.0);
-        *c = clip;
-        let mut code = vp.outcode(clip);
-        if code == OUT_NONFINITE && p.is_finite() {
-            code = vp.outcode64(transform64(*p, eye, eye_rel_clip));
+    transform_batch_v::<wide::f32x8>(b, eye, eye_rel_clip, vp)
+}
+
+/// One vertex of [`transform_batch`], scalar: the reference the 8-wide path equals, and the
+/// path of a batch's last few vertices and of vertices near a clip plane.
+#[inline(always)]
+fn transform_one(
+    p: Vec3,
+    eye: Vec3,
+    eye_rel_clip: &Mat4,
+    vp: &Viewport,
+) -> (Vec4, ScreenVertex, u8) {
+    let clip = *eye_rel_clip * (p - eye).extend(1.0);
+    let mut code = vp.outcode(clip);
+    if code == OUT_NONFINITE && p.is_finite() {
+        code = vp.outcode64(transform64(p, eye, eye_rel_clip));
+    }
+    let s = if code == 0 {
+        vp.project(clip)
+    } else {
+        ScreenVertex::default()
+    };
+    (clip, s, code)
+}
+
+/// [`transform_batch`] 8 vertices at a time, in structure-of-arrays lanes: glam's matrix
+/// product, [`Viewport::outcode`] and [`Viewport::project`] with their operations in their
+/// order (no fused multiply-add), so every lane equals [`transform_one`] to the bit. A lane
+/// that is not finite or lies within rounding distance of a side plane, where the scalar
+/// outcode falls back to f64, takes the scalar path.
+#[inline(always)]
+fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
+    let n = b.p.len().min(b.c.len()).min(b.s.len()).min(b.o.len());
+    let full = n / 8 * 8;
+    let splat = F::splat;
+    let col = |v: Vec4| [splat(v.x), splat(v.y), splat(v.z), splat(v.w)];
+    let (c0, c1, c2, c3) = (col(m.x_axis), col(m.y_axis), col(m.z_axis), col(m.w_axis));
+    let one = splat(1.0);
+    let zero = splat(0.0);
+    let abs = |v: F| (v.to_bits() & F::I::splat(i32::MAX)).to_bits();
+    let lim = (GUARD_BAND_PX * vp.one) as f32;
+    let margin_k = 1.0 / (1u32 << 22) as f32;
+    let bit = |mask: F, code: u8| mask.to_bits() & F::I::splat(code as i32);
+    for i in (0..full).step_by(8) {
+        let p = &b.p[i..i + 8];
+        let px = F::new(std::array::from_fn(|l| p[l].x)) - splat(eye.x);
+        let py = F::new(std::array::from_fn(|l| p[l].y)) - splat(eye.y);
+        let pz = F::new(std::array::from_fn(|l| p[l].z)) - splat(eye.z);
+        let cl: [F; 4] =
+            std::array::from_fn(|k| ((c0[k] * px + c1[k] * py) + c2[k] * pz) + c3[k] * one);
+        let [cx, cy, cz, cw] = cl;
+        let finite = cx.is_finite() & cy.is_finite() & cz.is_finite() & cw.is_finite();
+        let mut slow = !finite.to_bits();
+        let mut code = bit((cz + cw).cmp_lt(zero), OUT_NEAR) | bit((cw - cz).cmp_lt(zero), OUT_FAR);
+        for (v, g, lo, hi) in [
+            (cx, vp.gx, OUT_LEFT, OUT_RIGHT),
+            (cy, vp.gy, OUT_BOTTOM, OUT_TOP),
+        ] {
+            let gw = splat(g) * cw;
+            let margin = abs(gw) * splat(margin_k) + splat(f32::MIN_POSITIVE);
+            let (dl, dh) = (v + gw, gw - v);
+            let near_plane = !abs(dl).cmp_gt(margin).to_bits()
+                | !abs(dh).cmp_gt(margin).to_bits()
+                | !gw.is_finite().to_bits();
+            slow = slow | near_plane;
+            code = code | bit(dl.cmp_lt(zero), lo) | bit(dh.cmp_lt(zero), hi);
         }
-        *o = code;
-        *s = if code == 0 {
-            vp.project(clip)
-        } else {
-            ScreenVertex::default()
-        };
+        let inv_w = one / cw;
+        let sx = (cx * inv_w * splat(vp.sx) + splat(vp.ox))
+            .max(splat(-lim))
+            .min(splat(lim));
+        let sy = (cy * inv_w * splat(vp.sy) + splat(vp.oy))
+            .max(splat(-lim))
+            .min(splat(lim));
+        const M: f32 = 12582912.0; // 1.5 * 2^23, as in `round_even`
+        let x = ((sx + splat(M)) - splat(M)).trunc_int().to_array();
+        let y = ((sy + splat(M)) - splat(M)).trunc_int().to_array();
+        let z = ((splat(vp.zs) * (cz * inv_w) + splat(vp.zr) * inv_w) + splat(vp.zo)).to_array();
+        let (iw, code, slow) = (inv_w.to_array(), code.to_array(), slow.move_mask());
+        let cl = cl.map(|v| v.to_array());
+        for l in 0..8 {
+            let (c, s, o) = if slow >> l & 1 != 0 {
+                transform_one(p[l], eye, m, vp)
+            } else {
+                let code = code[l] as u8;
+                let c = Vec4::new(cl[0][l], cl[1][l], cl[2][l], cl[3][l]);
+                let s = if code == 0 {
+                    ScreenVertex {
+                        x: x[l],
+                        y: y[l],
+                        z: z[l],
+                        inv_w: iw[l],
+                    }
+                } else {
+                    ScreenVertex::default()
+                };
+                (c, s, code)
+            };
+            b.c[i + l] = c;
+            b.s[i + l] = s;
+            b.o[i + l] = o;
+        }
+    }
+    for i in full..n {
+        (b.c[i], b.s[i], b.o[i]) = transform_one(b.p[i], eye, m, vp);
     }
 }
 
@@ -494,6 +582,108 @@ mod tests {
                 _ => {}
             }
             assert_eq!(vp.outcode(c), vp.outcode64(c.as_dvec4()), "{c}");
+        }
+    }
+
+    /// Runs one batch of [`transform_batch`] (or its AVX2 build) over `p`.
+    fn batch_out(
+        p: &[Vec3],
+        eye: Vec3,
+        m: &Mat4,
+        vp: &Viewport,
+        avx2: bool,
+    ) -> (Vec<Vec4>, Vec<ScreenVertex>, Vec<u8>) {
+        let n = p.len();
+        let (mut c, mut s, mut o) = (
+            vec![Vec4::ZERO; n],
+            vec![ScreenVertex::default(); n],
+            vec![0; n],
+        );
+        let b = Batch {
+            p,
+            c: &mut c,
+            s: &mut s,
+            o: &mut o,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: only called where the CPU has AVX2.
+            unsafe { transform_batch_avx2(b, eye, m, vp) };
+            return (c, s, o);
+        }
+        let _ = avx2;
+        transform_batch(b, eye, m, vp);
+        (c, s, o)
+    }
+
+    #[test]
+    fn eight_wide_transform_equals_the_scalar_one_to_the_bit() {
+        for format in [DepthFormat::D24, DepthFormat::D32fRev] {
+            check_transform(Viewport::new(1920, 1080).with_depth(format, 0.1, 100.0));
+        }
+    }
+
+    fn check_transform(vp: Viewport) {
+        let mut rng = crate::demo::Lcg::new(11u64);
+        let mut rnd = || rng.next_f64() as f32;
+        // A camera-like matrix (the eye-relative view-projection of a 60° camera).
+        let cam = Mat4::perspective_rh_gl(1.0, 16.0 / 9.0, 0.1, 100.0)
+            * Mat4::look_at_rh(Vec3::new(0.3, 0.2, 4.0), Vec3::ZERO, Vec3::Y);
+        // A matrix whose clip coordinates are (x, y, 0.9 z, z): points can be put on a plane.
+        let direct = Mat4::from_cols(Vec4::X, Vec4::Y, Vec4::new(0.0, 0.0, 0.9, 1.0), Vec4::ZERO);
+        let mut p = Vec::new();
+        for i in 0..20_000 {
+            let v = Vec3::new(
+                rnd() * 40.0 - 20.0,
+                rnd() * 40.0 - 20.0,
+                rnd() * 40.0 - 20.0,
+            );
+            p.push(match i % 11 {
+                // On, or one step inside, a side plane of the direct matrix (w = z).
+                0 => Vec3::new(vp.gx * v.z, v.y, v.z),
+                1 => Vec3::new((-vp.gx * v.z).next_up(), v.y, v.z),
+                2 => Vec3::new(v.x, (vp.gy * v.z).next_down(), v.z),
+                3 => Vec3::new(v.x, v.y, 0.0),
+                4 => Vec3::new(f32::NAN, v.y, v.z),
+                5 => Vec3::new(v.x, f32::INFINITY, v.z),
+                6 => v * 1e30,
+                7 => v * 1e-30,
+                _ => v,
+            });
+        }
+        for m in [cam, direct] {
+            for eye in [Vec3::ZERO, Vec3::new(0.3, 0.2, 4.0)] {
+                let want: Vec<_> = p.iter().map(|&q| transform_one(q, eye, &m, &vp)).collect();
+                let bits = |c: Vec4, s: ScreenVertex, o: u8| {
+                    (
+                        c.to_array().map(f32::to_bits),
+                        s.x,
+                        s.y,
+                        s.z.to_bits(),
+                        s.inv_w.to_bits(),
+                        o,
+                    )
+                };
+                let mut builds = vec![false];
+                if crate::simd::has_avx2() {
+                    builds.push(true);
+                }
+                for avx2 in builds {
+                    // Odd lengths too, for the scalar tail.
+                    for len in [p.len(), 8 * 3 + 5] {
+                        let (c, s, o) = batch_out(&p[..len], eye, &m, &vp, avx2);
+                        for i in 0..len {
+                            let (wc, ws, wo) = want[i];
+                            assert_eq!(
+                                bits(c[i], s[i], o[i]),
+                                bits(wc, ws, wo),
+                                "vertex {i} {:?} avx2={avx2}",
+                                p[i]
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 
