@@ -495,7 +495,7 @@ fn sample_filtered(filter: Filter, tex: &crate::scene::Texture, uv: Vec2, lod: f
 /// material: not its corners, which only a texture would need. `None` for a scene with vertex
 /// normals or a triangle it does not have.
 #[inline(always)]
-fn flat_sample(scene: &Scene, layout: GBufferLayout, src: usize) -> Option<Sample> {
+pub(crate) fn flat_sample(scene: &Scene, layout: GBufferLayout, src: usize) -> Option<Sample> {
     let Normals::PerTriangle(nf) = &scene.normals else {
         return None;
     };

@@ -23,8 +23,8 @@ use crate::setup::{
     FLAG_TRANSPARENT,
 };
 use crate::shade::{
-    shade_sample, shade_tile, shade_tile_to_target, tile_depth_range, FrameLights, ShadeParams,
-    TileColor, TileLights,
+    flat_direct, flat_tile_to_target, shade_sample, shade_tile, shade_tile_to_target,
+    tile_depth_range, FrameLights, ShadeParams, TileColor, TileLights,
 };
 use crate::simd::F8;
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
@@ -1132,9 +1132,16 @@ fn draw_tile<F: F8>(
                     }
                 }
             }
+            let mut target = target.filter(|_| !transparent);
+            if let Some(rows) = target.as_deref_mut() {
+                if flat_direct(&c.params, c.lights, c.layout) {
+                    // One colour per triangle: no g-buffer, no per-pixel shading.
+                    flat_tile_to_target::<F>(&c.params, c.layout, &rect, &wk.raster, c.tris, rows);
+                    return true;
+                }
+            }
             wk.gbuf
                 .fill_v::<F>(c.layout, &rect, &wk.raster, c.tris, c.scene);
-            let target = target.filter(|_| !transparent);
             if deferred_shade::<F>(wk, c, tile, target) {
                 return true;
             }

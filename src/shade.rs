@@ -10,11 +10,12 @@
 //!
 //! Colour: `emissive + albedo · (ambient + Σ diffuse) + specular · Σ highlights`, per pixel.
 
+use crate::binning::FrameTris;
 use crate::binning::{TileGrid, TileRect};
 use crate::camera::Camera;
-use crate::gbuffer::GBuffer;
+use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::raster::{TileRaster, NO_TRIANGLE};
-use crate::scene::{Material, Scene};
+use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
 use crate::texture::{encode8, Encoding};
 use glam::{Mat4, Vec3};
@@ -532,17 +533,126 @@ impl<F: F8> GroupSink<F> for TargetSink<'_, '_> {
             None => [self.bg; 8],
             Some((rgb, covered)) => encode8(self.enc, rgb, covered, self.bg),
         };
-        let x0 = gx * 8;
-        // A whole group as one fixed-size store (a slice copy of run-time length is a memcpy
-        // call per group); the right edge of the image takes what fits.
-        if let Some(dst) = row
-            .get_mut(x0..x0 + 8)
-            .and_then(|d| <&mut [[u8; 4]; 8]>::try_from(d).ok())
-        {
-            *dst = px;
-        } else if let Some(dst) = row.get_mut(x0..) {
-            let n = dst.len().min(8);
-            dst[..n].copy_from_slice(&px[..n]);
+        put_pixels(row, gx, px);
+    }
+}
+
+/// Writes group `gx` (pixels `8·gx ..`) of a target row.
+#[inline(always)]
+fn put_pixels(row: &mut [[u8; 4]], gx: usize, px: [[u8; 4]; 8]) {
+    let x0 = gx * 8;
+    // A whole group as one fixed-size store (a slice copy of run-time length is a memcpy
+    // call per group); the right edge of the image takes what fits.
+    if let Some(dst) = row
+        .get_mut(x0..x0 + 8)
+        .and_then(|d| <&mut [[u8; 4]; 8]>::try_from(d).ok())
+    {
+        *dst = px;
+    } else if let Some(dst) = row.get_mut(x0..) {
+        let n = dst.len().min(8);
+        dst[..n].copy_from_slice(&px[..n]);
+    }
+}
+
+/// Whether [`flat_tile_to_target`] may shade a frame's tiles: flat normals, no per-pixel
+/// albedo (no texture), no point light and no specular material, so [`directional_groups`]
+/// would give every pixel of a triangle the same colour.
+pub(crate) fn flat_direct(
+    p: &ShadeParams<'_>,
+    lights: &FrameLights,
+    layout: GBufferLayout,
+) -> bool {
+    matches!(p.scene.normals, Normals::PerTriangle(_))
+        && !layout.albedo
+        && !lights.has_points()
+        && p.specular_free
+}
+
+/// The colours of the triangles [`flat_tile_to_target`] met in this tile, encoded,
+/// direct-mapped by the low bits of the visibility id as `GBuffer::fill`'s attribute cache.
+struct ColorCache<'s, 'p> {
+    ids: [u32; 32],
+    px: [[u8; 4]; 32],
+    p: &'s ShadeParams<'p>,
+    layout: GBufferLayout,
+    any_emissive: bool,
+}
+
+impl ColorCache<'_, '_> {
+    /// The encoded colour of triangle `id` (the background for an id that names none). A
+    /// method, not a closure: a closure left out of line would lose the AVX2 target feature.
+    #[inline(always)]
+    fn get<F: F8>(&mut self, id: u32, tris: &FrameTris<'_>) -> [u8; 4] {
+        let k = id as usize & 31;
+        if self.ids[k] != id {
+            self.ids[k] = id;
+            let (p, layout) = (self.p, self.layout);
+            self.px[k] = match tris
+                .source(id)
+                .and_then(|src| crate::gbuffer::flat_sample(p.scene, layout, src as usize))
+            {
+                Some(s) => {
+                    let mats = layout.material.then_some([s.material as u16; 8]);
+                    let n = splat3::<F>(s.normal);
+                    let rgb = lit::<F>(p.scene, n, None, mats, self.any_emissive);
+                    encode8(p.encoding, rgb, F::I::splat(-1), p.background)[0]
+                }
+                None => p.background,
+            };
+        }
+        self.px[k]
+    }
+}
+
+/// The tile's pixels shaded and encoded straight from the visibility buffer, one colour per
+/// flat-shaded triangle, where [`flat_direct`] holds: no g-buffer at all. Each triangle's
+/// colour is the 8-wide shader's ([`lit`] and [`encode8`] on its splatted sample), so the
+/// bytes are those of the g-buffer fill followed by [`shade_tile_to_target`].
+#[inline(always)]
+pub(crate) fn flat_tile_to_target<F: F8>(
+    p: &ShadeParams<'_>,
+    layout: GBufferLayout,
+    rect: &TileRect,
+    raster: &TileRaster,
+    tris: &FrameTris<'_>,
+    rows: &mut [&mut [[u8; 4]]],
+) {
+    let bg = p.background;
+    let mut cache = ColorCache {
+        ids: [NO_TRIANGLE; 32],
+        px: [bg; 32],
+        p,
+        layout,
+        any_emissive: p.scene.materials.iter().any(|m| m.emissive != Vec3::ZERO),
+    };
+    let gpr = raster.size() / crate::raster::LANES;
+    let bg32 = u32::from_le_bytes(bg) as i32;
+    for (y, row) in rows.iter_mut().enumerate().take(rect.h as usize) {
+        for gx in 0..(rect.w as usize).div_ceil(8) {
+            let group = raster.vis[y * gpr + gx];
+            let lanes = F::I::from_wide(group);
+            let ids = group.to_array();
+            let first = ids[0] as u32;
+            let px = if lanes.cmp_eq(F::I::splat(ids[0])).all() {
+                [if first == NO_TRIANGLE {
+                    bg
+                } else {
+                    cache.get::<F>(first, tris)
+                }; 8]
+            } else {
+                // Each triangle of the group once, its colour blended into its lanes.
+                let mut px = F::I::splat(bg32);
+                let mut todo = !lanes.cmp_eq(F::I::splat(NO_TRIANGLE as i32)).move_mask() & 0xff;
+                while todo != 0 {
+                    let id = ids[todo.trailing_zeros() as usize];
+                    let sel = lanes.cmp_eq(F::I::splat(id));
+                    todo &= !sel.move_mask();
+                    let c = u32::from_le_bytes(cache.get::<F>(id as u32, tris)) as i32;
+                    px = sel.blend(F::I::splat(c), px);
+                }
+                px.to_array().map(|v| (v as u32).to_le_bytes())
+            };
+            put_pixels(row, gx, px);
         }
     }
 }
@@ -591,11 +701,6 @@ fn directional_groups<F: F8>(
     sink: &mut impl GroupSink<F>,
 ) {
     let layout = g.layout;
-    let amb = scene.lights.ambient;
-    // Splatted per group rather than collected once: no allocation per tile, and a broadcast
-    // costs next to nothing beside the group's arithmetic.
-    let dirs = &scene.lights.directional;
-    let m0 = &scene.materials[0];
     let any_emissive = scene.materials.iter().any(|m| m.emissive != Vec3::ZERO);
     let load = |v: &[f32], i: usize| F::new(v[i..i + 8].try_into().unwrap_or([0.0; 8]));
     let gpr = size / crate::raster::LANES;
@@ -613,54 +718,68 @@ fn directional_groups<F: F8>(
                 load(&g.normal[1], i),
                 load(&g.normal[2], i),
             ];
-            let mut diffuse = splat3::<F>(amb);
-            for light in dirs {
-                let (d, c) = (splat3::<F>(light.direction), splat3::<F>(light.color));
-                // `0.max(x)` is `0 < x ? x : 0`: NaN gives 0, as `f32::max` does.
-                let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
-                for k in 0..3 {
-                    diffuse[k] = diffuse[k] + c[k] * ndl;
-                }
-            }
-            let mut albedo = if layout.albedo {
+            let albedo = layout.albedo.then(|| {
                 [
                     load(&g.albedo[0], i),
                     load(&g.albedo[1], i),
                     load(&g.albedo[2], i),
                 ]
-            } else if layout.material {
-                // Empty lanes hold stale ids; `get` keeps them harmless.
-                let d: [Vec3; 8] = std::array::from_fn(|l| {
-                    scene
-                        .materials
-                        .get(g.material[i + l] as usize)
-                        .map_or(Vec3::ZERO, |m| m.diffuse)
-                });
-                [
-                    F::new(d.map(|v| v.x)),
-                    F::new(d.map(|v| v.y)),
-                    F::new(d.map(|v| v.z)),
-                ]
-            } else {
-                splat3::<F>(m0.diffuse)
-            };
-            for k in 0..3 {
-                albedo[k] = albedo[k] * diffuse[k];
-            }
-            if any_emissive {
-                let em: [Vec3; 8] = std::array::from_fn(|l| {
-                    let m = if layout.material {
-                        g.material[i + l] as usize
-                    } else {
-                        0
-                    };
-                    scene.materials.get(m).map_or(Vec3::ZERO, |m| m.emissive)
-                });
-                for k in 0..3 {
-                    albedo[k] = F::new(em.map(|v| v[k])) + albedo[k];
-                }
-            }
-            sink.group(y, gx, Some((albedo, !empty)));
+            });
+            // Empty lanes hold stale ids; `lit` looks them up with `get`, so they are harmless.
+            let materials = layout
+                .material
+                .then(|| std::array::from_fn(|l| g.material[i + l]));
+            let rgb = lit::<F>(scene, n, albedo, materials, any_emissive);
+            sink.group(y, gx, Some((rgb, !empty)));
         }
     }
+}
+
+/// The directional shader's colour of 8 pixels: ambient plus each directional light's
+/// `max(0, n·l)` term, times the albedo (`albedo`, or the diffuse colour of each lane's
+/// material, or of material 0 where the layout has no material ids), plus the materials'
+/// emission where any material emits.
+#[inline(always)]
+fn lit<F: F8>(
+    scene: &Scene,
+    n: [F; 3],
+    albedo: Option<[F; 3]>,
+    materials: Option<[u16; 8]>,
+    any_emissive: bool,
+) -> [F; 3] {
+    // Splatted per group rather than collected once: no allocation per tile, and a broadcast
+    // costs next to nothing beside the group's arithmetic.
+    let mut diffuse = splat3::<F>(scene.lights.ambient);
+    for light in &scene.lights.directional {
+        let (d, c) = (splat3::<F>(light.direction), splat3::<F>(light.color));
+        // `0.max(x)` is `0 < x ? x : 0`: NaN gives 0, as `f32::max` does.
+        let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
+        for k in 0..3 {
+            diffuse[k] = diffuse[k] + c[k] * ndl;
+        }
+    }
+    let material = |m: usize| scene.materials.get(m);
+    let mut albedo = match (albedo, materials) {
+        (Some(a), _) => a,
+        (None, Some(ids)) => {
+            let d = ids.map(|m| material(m as usize).map_or(Vec3::ZERO, |m| m.diffuse));
+            [
+                F::new(d.map(|v| v.x)),
+                F::new(d.map(|v| v.y)),
+                F::new(d.map(|v| v.z)),
+            ]
+        }
+        (None, None) => splat3::<F>(material(0).map_or(Vec3::ZERO, |m| m.diffuse)),
+    };
+    for k in 0..3 {
+        albedo[k] = albedo[k] * diffuse[k];
+    }
+    if any_emissive {
+        let ids = materials.unwrap_or([0; 8]);
+        let em = ids.map(|m| material(m as usize).map_or(Vec3::ZERO, |m| m.emissive));
+        for k in 0..3 {
+            albedo[k] = F::new(em.map(|v| v[k])) + albedo[k];
+        }
+    }
+    albedo
 }

@@ -446,20 +446,36 @@ fn knob_errors_against_the_reference_move_the_right_way() {
 
 #[test]
 fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
-    let s = load_spec(&find_model("spot/cow.obj").unwrap());
-    let c = spec_camera(&s);
-    let mut lean = Renderer::new(base()).unwrap();
-    let mut full = Renderer::new(RenderOptions {
-        full_gbuffer: true,
-        ..base()
-    })
-    .unwrap();
-    let (mut a, mut b) = (
-        Framebuffer::new(200, 120, true).unwrap(),
-        Framebuffer::new(200, 120, true).unwrap(),
-    );
-    let sa = lean.render(&s, &c, &mut a).unwrap();
-    let sb = full.render(&s, &c, &mut b).unwrap();
-    assert!(a.color == b.color && a.depth == b.depth);
-    assert!(sa.gbuffer_bytes_per_pixel < sb.gbuffer_bytes_per_pixel);
+    // A textured model, and flat-shaded ones with one and with several materials (emissive in
+    // the Cornell box): the lean layout shades flat triangles straight from the visibility
+    // buffer, one colour per triangle, the full one through the g-buffer, per pixel.
+    for (model, glow) in [
+        ("spot/cow.obj", false),
+        ("cube/cube.obj", false),
+        ("cube/cube.obj", true),
+        ("cornell_box/CornellBox-Original.obj", false),
+        ("teapot/teapot.obj", false),
+    ] {
+        let mut s = load_spec(&find_model(model).unwrap());
+        if glow {
+            for (k, m) in s.materials.iter_mut().enumerate() {
+                m.emissive = Vec3::new(0.1 * k as f32, 0.05, 0.0);
+            }
+        }
+        let c = spec_camera(&s);
+        let mut lean = Renderer::new(base()).unwrap();
+        let mut full = Renderer::new(RenderOptions {
+            full_gbuffer: true,
+            ..base()
+        })
+        .unwrap();
+        let (mut a, mut b) = (
+            Framebuffer::new(200, 120, true).unwrap(),
+            Framebuffer::new(200, 120, true).unwrap(),
+        );
+        let sa = lean.render(&s, &c, &mut a).unwrap();
+        let sb = full.render(&s, &c, &mut b).unwrap();
+        assert!(a.color == b.color && a.depth == b.depth, "{model}");
+        assert!(sa.gbuffer_bytes_per_pixel < sb.gbuffer_bytes_per_pixel);
+    }
 }
