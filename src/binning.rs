@@ -300,8 +300,6 @@ pub struct FrameTris<'a> {
     pub verts: &'a Vertices,
     /// The viewport.
     pub vp: Viewport,
-    /// Back-face culling as in the front end.
-    pub cull_back: bool,
     /// Sample position relative to pixel centres, in sub-pixel units (`[0, 0]` without
     /// multisampling): every set-up this hands out is [shifted](TriSetup::shifted) by it.
     pub shift: [i32; 2],
@@ -355,7 +353,7 @@ impl<'a> FrameTris<'a> {
     }
 
     /// The classification of source triangle `src`, which the front end binned (so it
-    /// passed [`classify`](crate::setup::classify) with these corners, this viewport and this culling).
+    /// passed [`classify`](crate::setup::classify) with these corners and this viewport).
     #[inline(always)]
     fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
         let t = self.scene.triangles.get(src as usize)?;

@@ -684,7 +684,6 @@ impl Renderer {
             scene,
             verts: &self.verts,
             vp,
-            cull_back: self.opts.cull_back_faces,
             shift: [0, 0],
         }
     }

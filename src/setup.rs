@@ -265,7 +265,7 @@ pub fn classify(
     vp: &Viewport,
     cull_back: bool,
 ) -> Result<Classified, Rejected> {
-    let c = orient(v, vp);
+    let c = classify_binned(v, vp);
     if c.area == 0 {
         return Err(Rejected::Degenerate);
     }
@@ -283,19 +283,13 @@ pub fn classify(
     Ok(c)
 }
 
-/// [`classify`] of a triangle that already passed it this frame (one binned by reference,
-/// set up again in its tiles): the same corners and viewport give the same result, so the
-/// checks are not repeated. A triangle that would fail them gets a meaningless but harmless
-/// set-up (no memory is touched outside the tile either way).
+/// [`classify`] without its checks: area, orientation (corners re-ordered so the area is
+/// positive) and the pixel box, which may be empty. For a triangle that already passed
+/// `classify` this frame (one binned by reference, set up again in its tiles): the same corners
+/// and viewport give the same result. A triangle that would fail the checks gets a
+/// meaningless but harmless set-up (no memory is touched outside the tile either way).
 #[inline(always)]
 pub fn classify_binned(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
-    orient(v, vp)
-}
-
-/// Area, orientation (corners re-ordered so the area is positive) and the pixel box, which
-/// may be empty.
-#[inline(always)]
-fn orient(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
     let [v0, mut v1, mut v2] = v;
     let area = (v1.s.x as i64 - v0.s.x as i64) * (v2.s.y as i64 - v0.s.y as i64)
         - (v2.s.x as i64 - v0.s.x as i64) * (v1.s.y as i64 - v0.s.y as i64);

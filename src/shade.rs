@@ -13,7 +13,7 @@
 use crate::binning::FrameTris;
 use crate::binning::{TileGrid, TileRect};
 use crate::camera::Camera;
-use crate::gbuffer::{GBuffer, GBufferLayout};
+use crate::gbuffer::{GBuffer, GBufferLayout, CACHE_SLOTS};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
@@ -571,8 +571,8 @@ pub(crate) fn flat_direct(
 /// The colours of the triangles [`flat_tile_to_target`] met in this tile, encoded,
 /// direct-mapped by the low bits of the visibility id as `GBuffer::fill`'s attribute cache.
 struct ColorCache<'s, 'p> {
-    ids: [u32; 32],
-    px: [[u8; 4]; 32],
+    ids: [u32; CACHE_SLOTS],
+    px: [[u8; 4]; CACHE_SLOTS],
     p: &'s ShadeParams<'p>,
     layout: GBufferLayout,
     any_emissive: bool,
@@ -583,7 +583,7 @@ impl ColorCache<'_, '_> {
     /// method, not a closure: a closure left out of line would lose the AVX2 target feature.
     #[inline(always)]
     fn get<F: F8>(&mut self, id: u32, tris: &FrameTris<'_>) -> [u8; 4] {
-        let k = id as usize & 31;
+        let k = id as usize & (CACHE_SLOTS - 1);
         if self.ids[k] != id {
             self.ids[k] = id;
             let (p, layout) = (self.p, self.layout);
@@ -619,8 +619,8 @@ pub(crate) fn flat_tile_to_target<F: F8>(
 ) {
     let bg = p.background;
     let mut cache = ColorCache {
-        ids: [NO_TRIANGLE; 32],
-        px: [bg; 32],
+        ids: [NO_TRIANGLE; CACHE_SLOTS],
+        px: [bg; CACHE_SLOTS],
         p,
         layout,
         any_emissive: p.scene.materials.iter().any(|m| m.emissive != Vec3::ZERO),
