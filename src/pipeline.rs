@@ -305,6 +305,7 @@ struct TileCtx<'a> {
     /// Nanoseconds spent in the transparent pass, summed over tiles.
     transparent_ns: &'a std::sync::atomic::AtomicU64,
     /// Run the AVX2 instance of the tile kernels (the CPU has it and the options allow it).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     avx2: bool,
 }
 
@@ -860,6 +861,7 @@ struct FrontParams<'a> {
     eye: glam::Vec3,
     eye_rel_clip: glam::Mat4,
     /// Run the AVX2 build of the front end (the CPU has it and the options allow it).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     avx2: bool,
 }
 

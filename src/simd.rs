@@ -503,7 +503,8 @@ pub(crate) mod avx2 {
     }
 }
 
-#[cfg(test)]
+// The one test compares the AVX2 lanes with `wide`'s: x86-64 only.
+#[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
 
