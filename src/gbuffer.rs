@@ -589,28 +589,22 @@ impl<'a> AttrCache<'a> {
         flat: bool,
     ) -> Cached<'_, 'a> {
         let k = id as usize & (CACHE_SLOTS - 1);
-        let miss = self.ids[k] != id;
-        self.ids[k] = id;
-        if flat {
-            if miss {
+        if self.ids[k] != id {
+            self.ids[k] = id;
+            if flat {
                 self.flat[k] = tris
                     .source(id)
                     .and_then(|src| flat_sample(scene, layout, src as usize));
-            }
-            match &self.flat[k] {
-                Some(s) => Cached::Flat(s),
-                None => Cached::None,
-            }
-        } else {
-            if miss {
+            } else {
                 self.attr[k] = tris
                     .attr(id)
                     .map(|a| (a, TriData::new(scene, layout, a.src as usize)));
             }
-            match &self.attr[k] {
-                Some((a, d)) => Cached::Attr(a, d),
-                None => Cached::None,
-            }
+        }
+        match (flat, &self.flat[k], &self.attr[k]) {
+            (true, Some(s), _) => Cached::Flat(s),
+            (false, _, Some((a, d))) => Cached::Attr(a, d),
+            _ => Cached::None,
         }
     }
 }
