@@ -3,7 +3,9 @@
 //! A tile worker owns its buffers, so the depth test needs no atomics and no locks. Per
 //! triangle the tile walks 8×8 blocks of its bounding box: a block whose corners put it outside
 //! an edge is skipped, a block inside all three edges needs no edge test, and the others test
-//! 8 pixels at a time with `wide`'s 8-lane integers. The visibility buffer keeps the id of the
+//! 8 pixels at a time with `wide`'s 8-lane integers. A box less than 32 pixels wide is walked
+//! in columns of 8 instead, one unaligned group of 8 per row, its edge values stepped down the
+//! rows; a box of at most 2×2 pixels is tested pixel by pixel. The visibility buffer keeps the id of the
 //! nearest triangle per pixel; its attributes are interpolated once, afterwards, for the
 //! winner only (see `gbuffer.rs`).
 //!
@@ -22,6 +24,8 @@ pub const LANES: usize = 8;
 /// Visibility id of a pixel no triangle covers.
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
+/// Boxes narrower than this many 8-pixel columns are walked column by column.
+const COLUMNS: i32 = 4;
 const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 
 /// A tile's depth and visibility buffers, `size × size`, row-major, 8 pixels per SIMD group.
@@ -191,6 +195,21 @@ impl TileRaster {
                     }
                 }),
             );
+        } else if bx1 - bx0 < LANES as i32 {
+            // One column, the commonest case: a call of its own keeps it out of the loop below
+            // (3.5% fewer instructions on grid_100k).
+            walk_column::<F>(r, t, clipped, self.size, &mut write);
+        } else if bx1 - bx0 < COLUMNS * LANES as i32 {
+            // At most 32 pixels wide (most triangles of a mid-sized mesh, and the parts of
+            // bigger ones a tile clips): columns of 8 pixels, each one unaligned group per row,
+            // where the aligned blocks would often take two; cheaper than classifying blocks
+            // until the box is wider (measured with callgrind over 4, 8 and all widths).
+            let mut x = bx0;
+            while x <= bx1 {
+                let x1 = (x + LANES as i32 - 1).min(bx1);
+                walk_column::<F>(r, t, [x, by0, x1, by1], self.size, &mut write);
+                x += LANES as i32;
+            }
         } else {
             // A struct, not a closure: its `#[inline(always)]` method is what keeps the AVX2
             // instance inlined into its `#[target_feature]` entry point.
@@ -269,6 +288,30 @@ impl<F: F8> DepthWrite<'_, F> {
         *d = pass.to_bits().blend(z, old).to_wide();
         *v = pass.blend(self.id_v, F::I::from_wide(*v)).to_wide();
         Some(pass)
+    }
+}
+
+impl<F: F8> DepthWrite<'_, F> {
+    /// [`DepthWrite::write`] of the 8 pixels from tile-local pixel index `at` on (`at % 8` may
+    /// be anything; the 8 stay within one row of the tile).
+    #[inline(always)]
+    fn write_at(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) {
+        let depth: &mut [f32] = bytemuck::cast_slice_mut(self.depth);
+        let Some(d) = depth.get_mut(at..at + LANES) else {
+            return;
+        };
+        let d: &mut [f32; LANES] = d.try_into().expect("8 lanes");
+        let old = F::new(*d);
+        let pass = depth_pass(z, old, cov, self.t, self.id, px0, py, self.alpha);
+        if pass.none() {
+            return;
+        }
+        *d = pass.to_bits().blend(z, old).to_array();
+        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
+        if let Some(v) = vis.get_mut(at..at + LANES) {
+            let v: &mut [i32; LANES] = v.try_into().expect("8 lanes");
+            *v = pass.blend(self.id_v, F::I::new(*v)).to_array();
+        }
     }
 }
 
@@ -502,6 +545,64 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
     }
 }
 
+/// [`walk`] for a column of the box at most 8 pixels wide: per row one group of 8 pixels,
+/// starting at the column's left edge (or 8 pixels before the tile's right edge, if that is
+/// further left), its edge values stepped from row to row. The same edge values and the same
+/// depth arithmetic per pixel as [`walk`], so the same result.
+#[inline(always)]
+fn walk_column<F: F8>(
+    r: &TileRect,
+    t: &TriSetup,
+    column: [i32; 4],
+    size: usize,
+    f: &mut DepthWrite<'_, F>,
+) {
+    let [bx0, by0, bx1, by1] = column;
+    let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
+    let lx = (bx0 - r.x0).min((size - LANES) as i32).max(0);
+    let px0 = r.x0 + lx;
+    let lane_i = F::I::new(LANE_I);
+    let mut e = [F::I::splat(0); 3];
+    let mut step = [F::I::splat(0); 3];
+    for k in 0..3 {
+        let ek = t.edge_at(k, bx0, by0);
+        let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
+        if ek + ak.max(0) * w + bk.max(0) * h < 0 {
+            return;
+        }
+        if ek + ak.min(0) * w + bk.min(0) * h < 0 {
+            // Lane 0 sits at px0 <= bx0, at most 7 pixels left of the column (see the
+            // overflow bound in the module comment).
+            let e0 = (ek + ak * (px0 - bx0) as i64) as i32;
+            e[k] = F::I::splat(e0) + lane_i * F::I::splat(t.a[k]);
+            step[k] = F::I::splat(t.b[k]);
+        }
+    }
+    let px = F::I::splat(px0) + lane_i;
+    let in_box = px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1));
+    let fx = F::from_i32(px) - F::splat(t.x_ref);
+    let zrow = F::splat(t.z.c) + F::splat(t.z.dx) * fx;
+    let (zmin, zmax) = (F::splat(t.zmin), F::splat(t.zmax));
+    let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
+    for py in by0..=by1 {
+        let fy = py as f32 - t.y_ref;
+        let zy = F::splat(t.z.dy * fy);
+        let row = (py - r.y0) as usize * size + lx as usize;
+        let [e0, e1, e2] = e;
+        let cov = (e0 | e1 | e2).cmp_gt(F::I::splat(-1)) & in_box;
+        if cov.any() {
+            let mut z = (zrow + zy).max(zmin).min(zmax);
+            if unorm {
+                z = z.round();
+            }
+            f.write_at(row, px0, py, cov, z);
+        }
+        for k in 0..3 {
+            e[k] = e[k] + step[k];
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -554,6 +655,108 @@ mod tests {
                             assert_eq!(tr.depth_at(x as usize, y as usize), t.depth_at(px, py));
                         }
                     }
+                }
+            }
+        }
+    }
+
+    /// Scalar reference of a sequence of draws: per pixel the first nearest covering triangle.
+    fn reference(r: &TileRect, size: usize, tris: &[TriSetup]) -> (Vec<f32>, Vec<u32>) {
+        let mut depth = vec![1.0f32; size * size];
+        let mut vis = vec![NO_TRIANGLE; size * size];
+        for (id, t) in tris.iter().enumerate() {
+            for y in 0..r.h {
+                for x in 0..r.w {
+                    let (px, py) = (r.x0 + x, r.y0 + y);
+                    let i = y as usize * size + x as usize;
+                    if t.covers(px, py) && t.depth_at(px, py) < depth[i] {
+                        depth[i] = t.depth_at(px, py);
+                        vis[i] = id as u32;
+                    }
+                }
+            }
+        }
+        (depth, vis)
+    }
+
+    /// Overlapping triangles of every box width the tile walks tell apart (1 to 2 pixels,
+    /// the 8-pixel columns up to 32, the blocks beyond), at odd sub-pixel positions, against
+    /// tiles of 8 to 128 pixels, partial edge tiles included (the column path shifts its group
+    /// left there): the buffers equal the scalar reference's, pixel for pixel, in `wide`'s
+    /// lanes and in AVX2's.
+    #[test]
+    fn every_box_width_matches_the_scalar_reference() {
+        let (w, h) = (150u32, 90u32);
+        let vp = Viewport::new(w, h);
+        let mut seed = 0x2545_f491_u32;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed as f32 / u32::MAX as f32
+        };
+        let tris: Vec<TriSetup> = (0..400)
+            .filter_map(|i| {
+                let span = [1.5, 6.0, 12.0, 20.0, 31.0, 45.0, 80.0][i % 7];
+                let (cx, cy) = (
+                    rnd() * (w as f32 + 20.0) - 10.0,
+                    rnd() * (h as f32 + 20.0) - 10.0,
+                );
+                let p = [0, 1, 2].map(|_| {
+                    let (dx, dy) = ((rnd() - 0.5) * span, (rnd() - 0.5) * span);
+                    (cx + dx, cy + dy, 0.05 + 0.9 * rnd())
+                });
+                let v = [0, 1, 2].map(|i| {
+                    SetupVertex::original(
+                        ScreenVertex {
+                            x: ((p[i].0 - vp.cx as f32) * 256.0).round() as i32 + i as i32 * 37,
+                            y: ((p[i].1 - vp.cy as f32) * 256.0).round() as i32 - i as i32 * 11,
+                            z: p[i].2,
+                            inv_w: 1.0,
+                        },
+                        i,
+                    )
+                });
+                setup_triangle(v, &vp, false, 0, 0).ok().map(|s| s.0)
+            })
+            .collect();
+        assert!(tris.len() > 250, "{} triangles set up", tris.len());
+        for tile in [8, 16, 32, 64, 128] {
+            let grid = crate::binning::TileGrid::new(w, h, tile);
+            for i in 0..grid.count() {
+                let r = grid.rect(i);
+                let (want_d, want_v) = reference(&r, tile as usize, &tris);
+                let check = |tr: &TileRaster, what: &str| {
+                    for y in 0..r.h as usize {
+                        for x in 0..r.w as usize {
+                            let at = y * tile as usize + x;
+                            let (px, py) = (r.x0 + x as i32, r.y0 + y as i32);
+                            assert_eq!(tr.vis_at(x, y), want_v[at], "{what} tile {tile} {px},{py}");
+                            assert_eq!(
+                                tr.depth_at(x, y),
+                                want_d[at],
+                                "{what} tile {tile} {px},{py}"
+                            );
+                        }
+                    }
+                };
+                let mut tr = TileRaster::new(tile as usize);
+                for (id, t) in tris.iter().enumerate() {
+                    tr.draw(&r, t, id as u32, &NoAlphaTest);
+                }
+                check(&tr, "wide");
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::has_avx2() {
+                    let mut tr = TileRaster::new(tile as usize);
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe {
+                        crate::simd::avx2::run(|| {
+                            for (id, t) in tris.iter().enumerate() {
+                                tr.draw_v::<crate::simd::avx2::F>(&r, t, id as u32, &NoAlphaTest);
+                            }
+                        })
+                    };
+                    check(&tr, "avx2");
                 }
             }
         }
