@@ -367,6 +367,7 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
         (2, 8, Simd::Auto),
         (2, 16, Simd::Auto),
         (1, 64, Simd::Auto),
+        (2, 16, Simd::Avx2),
         (2, 16, Simd::Baseline),
     ];
     for (th, tile, simd) in configs {

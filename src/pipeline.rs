@@ -26,7 +26,7 @@ use crate::shade::{
     flat_direct, flat_tile_to_target, shade_sample, shade_tile, shade_tile_to_target,
     tile_depth_range, FrameLights, ShadeParams, TileColor, TileLights,
 };
-use crate::simd::F8;
+use crate::simd::{Level, F8};
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
 use crate::vertex::{transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE};
@@ -304,9 +304,9 @@ struct TileCtx<'a> {
     far: f32,
     /// Nanoseconds spent in the transparent pass, summed over tiles.
     transparent_ns: &'a std::sync::atomic::AtomicU64,
-    /// Run the AVX2 instance of the tile kernels (the CPU has it and the options allow it).
+    /// The instance of the tile kernels to run (what the CPU has and the options allow).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    avx2: bool,
+    level: Level,
 }
 
 impl<'a> TileCtx<'a> {
@@ -334,7 +334,7 @@ impl<'a> TileCtx<'a> {
             shifts,
             far: tris.vp.depth.clear_value(),
             transparent_ns,
-            avx2: opts.simd.uses_avx2(),
+            level: opts.simd.level(),
         }
     }
 
@@ -745,7 +745,7 @@ impl Renderer {
             mat_flags: &mat_flags,
             eye: camera.eye,
             eye_rel_clip: m,
-            avx2: self.opts.simd.uses_avx2(),
+            level: self.opts.simd.level(),
         };
         self.chunks[..n_chunks]
             .par_iter_mut()
@@ -860,9 +860,9 @@ struct FrontParams<'a> {
     mat_flags: &'a [u32],
     eye: glam::Vec3,
     eye_rel_clip: glam::Mat4,
-    /// Run the AVX2 build of the front end (the CPU has it and the options allow it).
+    /// The build of the front end to run (what the CPU has and the options allow).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    avx2: bool,
+    level: Level,
 }
 
 fn front_end(
@@ -873,22 +873,41 @@ fn front_end(
     fp: &FrontParams<'_>,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if fp.avx2 {
-        // SAFETY: `fp.avx2` is only true where `has_avx2()` found the CPU to have AVX2.
-        unsafe { front_end_avx2(chunk, scene, range, v, fp) };
-        return;
+    match fp.level {
+        // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
+        // found every feature its entry point is compiled for.
+        Level::Avx512 => return unsafe { front_end_avx512(chunk, scene, range, v, fp) },
+        // SAFETY: as above.
+        Level::Avx2 => return unsafe { front_end_avx2(chunk, scene, range, v, fp) },
+        Level::Baseline => {}
     }
     front_end_impl(chunk, scene, range, v, fp)
 }
 
-/// [`front_end`] compiled for AVX2 (with the set-up functions inlined into it): scalar code,
-/// but with three-operand VEX encoding and BMI.
+/// [`front_end`] compiled for the AVX2 tier (with the set-up functions inlined into it):
+/// scalar code, but with three-operand VEX encoding and BMI.
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn front_end_avx2(
+    chunk: &mut ChunkBins,
+    scene: &Scene,
+    range: std::ops::Range<usize>,
+    v: &Vertices,
+    fp: &FrontParams<'_>,
+) {
+    front_end_impl(chunk, scene, range, v, fp)
+}
+
+/// [`front_end`] compiled for the AVX-512 tier.
+///
+/// # Safety
+/// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn front_end_avx512(
     chunk: &mut ChunkBins,
     scene: &Scene,
     range: std::ops::Range<usize>,
@@ -999,23 +1018,36 @@ fn front_end_impl(
 /// the transparent pass, then the resolve.
 fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
     #[cfg(target_arch = "x86_64")]
-    if c.avx2 {
-        // SAFETY: `c.avx2` is only true where `has_avx2()` found the CPU to have AVX2, all
-        // `run_tile_avx2` needs.
-        unsafe { run_tile_avx2(wk, tt, c) };
-        return;
+    match c.level {
+        // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
+        // found every feature its entry point is compiled for.
+        Level::Avx512 => return unsafe { run_tile_avx512(wk, tt, c) },
+        // SAFETY: as above.
+        Level::Avx2 => return unsafe { run_tile_avx2(wk, tt, c) },
+        Level::Baseline => {}
     }
     run_tile_v::<wide::f32x8>(wk, tt, c)
 }
 
 /// [`run_tile`] with the AVX2 lanes: the whole tile phase is inlined into this one function,
-/// so all of it is compiled for AVX2.
+/// so all of it is compiled for the AVX2 tier.
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
+    run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
+}
+
+/// [`run_tile_avx2`] compiled for the AVX-512 tier: the same 8-lane kernels with 32 vector
+/// registers and mask registers.
+///
+/// # Safety
+/// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn run_tile_avx512(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
     run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
 }
 

@@ -3,12 +3,14 @@
 //! `wide` fixes its width when the crate is compiled: a build without `-C target-cpu` (what a
 //! dependency gets) runs `f32x8` as two SSE halves even on a CPU with AVX2. So the tile phase
 //! (rasterization, g-buffer fill, directional shading, encoding) is written once, generic over
-//! [`F8`]/[`I8`], and instantiated twice: with `wide`'s types (any CPU, and the only instance off
-//! x86-64) and with [`avx2`]'s 256-bit types inside a `#[target_feature(enable = "avx2")]`
-//! entry point chosen at run time ([`has_avx2`], unless [`Simd::Baseline`] is asked for). Every operation of the AVX2 types computes the
-//! same bits as its `wide` counterpart (the same IEEE operations, the same NaN and
-//! out-of-range rules), so the image does not depend on the CPU: the unit tests below check that lane by lane, and
-//! `tests/simd.rs` frame by frame.
+//! [`F8`]/[`I8`], and instantiated with `wide`'s types (any CPU, and the only instance off
+//! x86-64) and with [`avx2`]'s 256-bit types. The AVX2 instance is compiled twice, into entry
+//! points with `#[target_feature]`: for the AVX2 tier, and for the AVX-512 tier (the same 8
+//! lanes, with mask registers and EVEX encodings). [`Simd::level`] picks one at run time from
+//! what the CPU has ([`has_avx512`], [`has_avx2`]) and what the options allow. Every
+//! operation of the AVX2 types computes the same bits as its `wide` counterpart (the same
+//! IEEE operations, the same NaN and out-of-range rules), so the image does not depend on the
+//! CPU: the unit tests below check that lane by lane, and `tests/simd.rs` frame by frame.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 use wide::{f32x8, i32x8, CmpEq, CmpGt, CmpLt};
@@ -232,26 +234,54 @@ impl I8 for i32x8 {
     }
 }
 
-/// Which instance of the tile kernels a renderer runs (the render option
+/// Which instance of the tile kernels a renderer may run (the render option
 /// [`crate::RenderOptions::simd`]). Never changes the image, only its speed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Simd {
-    /// The widest the CPU has: AVX2 where [`has_avx2`] says so, else `wide`'s compile-time
-    /// choice.
+    /// The widest the CPU has ([`Level`]): the AVX-512 tier where [`has_avx512`] says so, else
+    /// AVX2 where [`has_avx2`] does, else `wide`'s compile-time choice.
     #[default]
     Auto,
+    /// At most the AVX2 tier: for tools that do not know AVX-512 (valgrind), and to measure
+    /// the AVX-512 tier against it.
+    Avx2,
     /// `wide`'s compile-time choice (SSE2 in a default x86-64 build): to measure dispatch.
     Baseline,
 }
 
-impl Simd {
-    /// Both, `Auto` first.
-    pub const ALL: [Simd; 2] = [Simd::Auto, Simd::Baseline];
+/// The instance of the kernels that runs: what a [`Simd`] choice comes to on this CPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Level {
+    /// `wide`'s types, compiled for the crate's target (the only level off x86-64).
+    Baseline,
+    /// [`avx2`]'s 256-bit types in functions compiled with AVX2, BMI1/2, LZCNT and POPCNT.
+    Avx2,
+    /// The same 256-bit kernels compiled with AVX-512 F/VL/BW/DQ on top: still 8 lanes, but
+    /// LLVM gets 32 vector registers instead of 16 and mask registers, so the tile kernels
+    /// spill less (the smooth-shaded small scenes gained the most, see the README).
+    Avx512,
+}
 
-    /// `auto` or `baseline`.
+impl Level {
+    /// `baseline`, `avx2` or `avx512`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Baseline => "baseline",
+            Level::Avx2 => "avx2",
+            Level::Avx512 => "avx512",
+        }
+    }
+}
+
+impl Simd {
+    /// All three, `Auto` first.
+    pub const ALL: [Simd; 3] = [Simd::Auto, Simd::Avx2, Simd::Baseline];
+
+    /// `auto`, `avx2` or `baseline`.
     pub fn name(self) -> &'static str {
         match self {
             Simd::Auto => "auto",
+            Simd::Avx2 => "avx2",
             Simd::Baseline => "baseline",
         }
     }
@@ -261,18 +291,44 @@ impl Simd {
         Simd::ALL.into_iter().find(|s| s.name() == name)
     }
 
-    /// True if this level runs the AVX2 instance on this CPU.
+    /// The level this choice runs on this CPU: never one the CPU lacks.
+    pub fn level(self) -> Level {
+        match self {
+            Simd::Auto if has_avx512() => Level::Avx512,
+            Simd::Auto | Simd::Avx2 if has_avx2() => Level::Avx2,
+            _ => Level::Baseline,
+        }
+    }
+
+    /// True if this choice runs the AVX2 kernels (either x86-64 tier) on this CPU.
     pub fn uses_avx2(self) -> bool {
-        self == Simd::Auto && has_avx2()
+        self.level() != Level::Baseline
     }
 }
 
-/// True if this CPU can run the AVX2 instance of the tile kernels (`std` caches the check).
+/// True if this CPU has what the AVX2 tier's functions are compiled for: AVX2, BMI1, BMI2,
+/// LZCNT and POPCNT (`std` caches the checks).
 #[inline]
 pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        use std::arch::is_x86_feature_detected as has;
+        has!("avx2") && has!("bmi1") && has!("bmi2") && has!("lzcnt") && has!("popcnt")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// True if this CPU has what the AVX-512 tier's functions are compiled for: the AVX2 tier's
+/// features and AVX-512 F, VL, BW and DQ.
+#[inline]
+pub fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::is_x86_feature_detected as has;
+        has_avx2() && has!("avx512f") && has!("avx512vl") && has!("avx512bw") && has!("avx512dq")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -282,9 +338,9 @@ pub fn has_avx2() -> bool {
 
 /// 256-bit AVX2 lanes with `wide`'s semantics.
 ///
-/// Values of these types exist only inside functions compiled with
-/// `#[target_feature(enable = "avx2")]` that the dispatcher calls after [`has_avx2`] returned
-/// true: that is what makes the intrinsics calls below sound. The types are crate-private, and
+/// Values of these types exist only inside functions compiled with AVX2 enabled (the AVX2 and
+/// AVX-512 tiers' entry points), which the dispatcher calls after [`has_avx2`] returned true:
+/// that is what makes the intrinsics calls below sound. The types are crate-private, and
 /// every kernel taking them is `#[inline(always)]` into such a function.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2 {

@@ -8,7 +8,7 @@
 #[cfg(test)]
 use crate::limits::SUBPIXEL_ONE;
 use crate::limits::{GUARD_BAND_MARGIN_PX, GUARD_BAND_PX, SUBPIXEL_BITS};
-use crate::simd::{F8, I8};
+use crate::simd::{Level, F8, I8};
 use glam::{DVec4, Mat4, Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -371,7 +371,7 @@ pub fn transform(
     out.clip.resize(n, Vec4::ZERO);
     out.screen.resize(n, ScreenVertex::default());
     out.outcode.resize(n, 0);
-    let avx2 = simd.uses_avx2();
+    let level = simd.level();
     positions
         .par_chunks(BATCH)
         .zip(out.clip.par_chunks_mut(BATCH))
@@ -379,14 +379,7 @@ pub fn transform(
         .zip(out.outcode.par_chunks_mut(BATCH))
         .for_each(|(((p, c), s), o)| {
             let batch = Batch { p, c, s, o };
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: `uses_avx2()` is only true where the CPU has AVX2.
-                unsafe { transform_batch_avx2(batch, eye, eye_rel_clip, vp) };
-                return;
-            }
-            let _ = avx2;
-            transform_batch(batch, eye, eye_rel_clip, vp);
+            transform_batch_at(level, batch, eye, eye_rel_clip, vp);
         });
 }
 
@@ -399,13 +392,38 @@ struct Batch<'a> {
     o: &'a mut [u8],
 }
 
+/// [`transform_batch`] in the build of `level` (one [`crate::simd::Simd::level`] returned).
+fn transform_batch_at(level: Level, b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
+    #[cfg(target_arch = "x86_64")]
+    match level {
+        // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
+        // found every feature its entry point is compiled for.
+        Level::Avx512 => return unsafe { transform_batch_avx512(b, eye, m, vp) },
+        // SAFETY: as above.
+        Level::Avx2 => return unsafe { transform_batch_avx2(b, eye, m, vp) },
+        Level::Baseline => {}
+    }
+    let _ = level;
+    transform_batch(b, eye, m, vp)
+}
+
 /// [`transform_batch`] in AVX2 lanes.
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
 unsafe fn transform_batch_avx2(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
+    transform_batch_v::<crate::simd::avx2::F>(b, eye, eye_rel_clip, vp)
+}
+
+/// [`transform_batch`] in AVX2 lanes, compiled for the AVX-512 tier.
+///
+/// # Safety
+/// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
+unsafe fn transform_batch_avx512(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
     transform_batch_v::<crate::simd::avx2::F>(b, eye, eye_rel_clip, vp)
 }
 
@@ -591,7 +609,7 @@ mod tests {
         eye: Vec3,
         m: &Mat4,
         vp: &Viewport,
-        avx2: bool,
+        level: Level,
     ) -> (Vec<Vec4>, Vec<ScreenVertex>, Vec<u8>) {
         let n = p.len();
         let (mut c, mut s, mut o) = (
@@ -605,14 +623,7 @@ mod tests {
             s: &mut s,
             o: &mut o,
         };
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            // SAFETY: only called where the CPU has AVX2.
-            unsafe { transform_batch_avx2(b, eye, m, vp) };
-            return (c, s, o);
-        }
-        let _ = avx2;
-        transform_batch(b, eye, m, vp);
+        transform_batch_at(level, b, eye, m, vp);
         (c, s, o)
     }
 
@@ -664,20 +675,18 @@ mod tests {
                         o,
                     )
                 };
-                let mut builds = vec![false];
-                if crate::simd::has_avx2() {
-                    builds.push(true);
-                }
-                for avx2 in builds {
+                let mut builds: Vec<Level> = crate::simd::Simd::ALL.map(|s| s.level()).to_vec();
+                builds.dedup();
+                for level in builds {
                     // Odd lengths too, for the scalar tail.
                     for len in [p.len(), 8 * 3 + 5] {
-                        let (c, s, o) = batch_out(&p[..len], eye, &m, &vp, avx2);
+                        let (c, s, o) = batch_out(&p[..len], eye, &m, &vp, level);
                         for i in 0..len {
                             let (wc, ws, wo) = want[i];
                             assert_eq!(
                                 bits(c[i], s[i], o[i]),
                                 bits(wc, ws, wo),
-                                "vertex {i} {:?} avx2={avx2}",
+                                "vertex {i} {:?} {level:?}",
                                 p[i]
                             );
                         }

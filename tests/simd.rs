@@ -1,6 +1,6 @@
-//! Run-time SIMD dispatch never changes the image: the AVX2 instance of the tile kernels and
+//! Run-time SIMD dispatch never changes the image: the AVX-512 and AVX2 tiers of the kernels and
 //! `wide`'s baseline give the same bytes, colour and depth, on every kind of scene and knob.
-//! (On a CPU without AVX2 both runs take the baseline, and the test checks nothing new.)
+//! (On a CPU without them the runs take the widest level it has, and check nothing new.)
 
 mod support;
 use support::*;
@@ -9,10 +9,11 @@ use tegula::simd::Simd;
 use tegula::{DepthFormat, Encoding, Filter, LoadOptions, RenderOptions};
 
 #[test]
-fn avx2_and_baseline_render_the_same_bytes() {
-    if !tegula::simd::has_avx2() {
-        eprintln!("no AVX2 on this CPU: both levels run the baseline");
-    }
+fn every_simd_level_renders_the_same_bytes() {
+    eprintln!(
+        "levels on this CPU: {:?}",
+        Simd::ALL.map(|s| (s.name(), s.level().name()))
+    );
     let spec = |rel: &str| {
         let s = load_spec(&find_model(rel).unwrap());
         let c = spec_camera(&s);
@@ -89,22 +90,19 @@ fn avx2_and_baseline_render_the_same_bytes() {
             // Odd sizes: tiles and 8-pixel groups cut at the right and bottom edges.
             let (w, h) = (301, 187);
             let auto = render_with(scene, cam, w, h, o.clone());
-            let baseline = render_with(
-                scene,
-                cam,
-                w,
-                h,
-                RenderOptions {
-                    simd: Simd::Baseline,
-                    ..o.clone()
-                },
-            );
-            let differ = differing_pixels(&auto, &baseline);
-            assert_eq!(differ, 0, "{name}, {knob}: {differ} pixels differ");
-            let bits =
-                |d: &Option<Vec<f32>>| d.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
-            let same_depth = bits(&auto.depth) == bits(&baseline.depth);
-            assert!(same_depth, "{name}, {knob}: depth differs");
+            for simd in [Simd::Avx2, Simd::Baseline] {
+                let other = render_with(scene, cam, w, h, RenderOptions { simd, ..o.clone() });
+                let differ = differing_pixels(&auto, &other);
+                assert_eq!(
+                    differ, 0,
+                    "{name}, {knob}, {simd:?}: {differ} pixels differ"
+                );
+                let bits = |d: &Option<Vec<f32>>| {
+                    d.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>()
+                };
+                let same_depth = bits(&auto.depth) == bits(&other.depth);
+                assert!(same_depth, "{name}, {knob}, {simd:?}: depth differs");
+            }
             assert!(
                 auto.color.iter().any(|&p| p != bg),
                 "{name}, {knob}: nothing drawn"
