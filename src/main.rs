@@ -161,8 +161,9 @@ struct Common {
     /// Every g-buffer channel whatever the scene needs (to measure the scene-driven layout).
     #[arg(long)]
     full_gbuffer: bool,
-    /// Tile kernels: auto (AVX2 where the CPU has it, chosen at run time) or baseline (the
-    /// build's compile-time SIMD, to measure dispatch). Same image either way.
+    /// Kernels: auto (the widest the CPU has, chosen at run time: AVX-512, else AVX2), avx2 (at
+    /// most AVX2: for valgrind, which does not know AVX-512) or baseline (the build's
+    /// compile-time SIMD, to measure dispatch). Same image either way.
     #[arg(long, default_value = "auto", value_parser = parse_simd)]
     simd: tegula::simd::Simd,
 }
@@ -260,6 +261,11 @@ struct BenchArgs {
     /// With --materials: draw every material opaque (to time the transparent pass).
     #[arg(long)]
     opaque: bool,
+    /// Time every SIMD level this CPU has (--simd auto, avx2, baseline), frame by frame in
+    /// turn within this one process, so a slow spell of a shared host slows them alike; one
+    /// JSON line per level.
+    #[arg(long)]
+    simd_sweep: bool,
     #[command(flatten)]
     common: Common,
 }
@@ -270,7 +276,7 @@ fn parse_depth(s: &str) -> Result<tegula::DepthFormat, String> {
 }
 
 fn parse_simd(s: &str) -> Result<tegula::simd::Simd, String> {
-    tegula::simd::Simd::parse(s).ok_or_else(|| format!("simd `{s}`: use auto or baseline"))
+    tegula::simd::Simd::parse(s).ok_or_else(|| format!("simd `{s}`: use auto, avx2 or baseline"))
 }
 
 fn parse_filter(s: &str) -> Result<tegula::Filter, String> {
@@ -509,6 +515,9 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
     }
     let camera = framed(&scene, &a.common)?;
     add_lights(&mut scene, &a.common)?;
+    if a.simd_sweep {
+        return simd_sweep(&a, &scene, &camera);
+    }
     let mut r = Drawer::new(&a.common, Encoding::Linear, &scene)?;
     // Timed frames resolve colour only; depth is a readback (excluded by SCENE_SPEC.md, as
     // llvmpipe's glReadPixels is): one more frame with a depth target after timing writes it.
@@ -583,13 +592,59 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stats.last().map_or(0, |s| s.front.clipped),
         stats.last().map_or(0, |s| s.front.no_samples),
         stats.last().map_or(0, |s| s.gbuffer_bytes_per_pixel),
-        if a.common.simd.uses_avx2() {
-            "avx2"
-        } else {
-            "baseline"
-        },
+        a.common.simd.level().name(),
         peak_rss_mb(),
     );
+    Ok(())
+}
+
+/// `bench --simd-sweep`: the distinct levels of `Simd::ALL` on this CPU, one frame each in turn.
+fn simd_sweep(a: &BenchArgs, scene: &tegula::Scene, camera: &Camera) -> tegula::Result<()> {
+    let mut levels: Vec<tegula::simd::Simd> = Vec::new();
+    for s in tegula::simd::Simd::ALL {
+        if levels.iter().all(|l| l.level() != s.level()) {
+            levels.push(s);
+        }
+    }
+    let mut drawers = Vec::new();
+    for &simd in &levels {
+        let common = Common {
+            simd,
+            ..a.common.clone()
+        };
+        drawers.push(Drawer::new(&common, Encoding::Linear, scene)?);
+    }
+    let mut fb = Framebuffer::new(a.common.width, a.common.height, false)?;
+    let mut times = vec![Vec::with_capacity(a.frames); drawers.len()];
+    for frame in 0..a.warmup + a.frames {
+        for (d, t) in drawers.iter_mut().zip(&mut times) {
+            let start = Instant::now();
+            d.draw(scene, camera, &mut fb)?;
+            if frame >= a.warmup {
+                t.push(start.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    }
+    let base = median(times[0].clone());
+    for (s, t) in levels.iter().zip(times) {
+        let (med, min) = (
+            median(t.clone()),
+            t.iter().cloned().fold(f64::INFINITY, f64::min),
+        );
+        eprintln!(
+            "tegula {} simd={}: median={med:.3} ms min={min:.3} ms ({:.3} of {})",
+            a.model.display(),
+            s.level().name(),
+            med / base,
+            levels[0].level().name()
+        );
+        println!(
+            "{{\"renderer\":\"tegula\",\"simd\":\"{}\",\"frames\":{},\"threads\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4}}}",
+            s.level().name(),
+            a.frames,
+            drawers[0].r.threads(),
+        );
+    }
     Ok(())
 }
 
