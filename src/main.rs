@@ -261,9 +261,9 @@ struct BenchArgs {
     /// With --materials: draw every material opaque (to time the transparent pass).
     #[arg(long)]
     opaque: bool,
-    /// Time every SIMD level this CPU has (--simd auto, avx2, baseline), frame by frame in
-    /// turn within this one process, so a slow spell of a shared host slows them alike; one
-    /// JSON line per level.
+    /// Time every SIMD level this CPU has (--simd auto, avx2, baseline) in turns of 5 frames
+    /// within this one process, so a slow spell of a shared host slows them alike; one JSON
+    /// line per level.
     #[arg(long)]
     simd_sweep: bool,
     #[command(flatten)]
@@ -598,7 +598,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
     Ok(())
 }
 
-/// `bench --simd-sweep`: the distinct levels of `Simd::ALL` on this CPU, one frame each in turn.
+/// `bench --simd-sweep`: the distinct levels of `Simd::ALL` on this CPU, in turns of frames.
 fn simd_sweep(a: &BenchArgs, scene: &tegula::Scene, camera: &Camera) -> tegula::Result<()> {
     let mut levels: Vec<tegula::simd::Simd> = Vec::new();
     for s in tegula::simd::Simd::ALL {
@@ -616,11 +616,22 @@ fn simd_sweep(a: &BenchArgs, scene: &tegula::Scene, camera: &Camera) -> tegula::
     }
     let mut fb = Framebuffer::new(a.common.width, a.common.height, false)?;
     let mut times = vec![Vec::with_capacity(a.frames); drawers.len()];
-    for frame in 0..a.warmup + a.frames {
-        for (d, t) in drawers.iter_mut().zip(&mut times) {
-            let start = Instant::now();
+    // Blocks of frames, each level's block after an untimed frame that brings its buffers
+    // back into the caches: frame-by-frame turns measured cold caches instead (classroom's
+    // frames doubled).
+    const BLOCK: usize = 5;
+    for (i, d) in drawers.iter_mut().enumerate() {
+        for _ in 0..a.warmup {
             d.draw(scene, camera, &mut fb)?;
-            if frame >= a.warmup {
+        }
+        times[i].clear();
+    }
+    while times[0].len() < a.frames {
+        for (d, t) in drawers.iter_mut().zip(&mut times) {
+            d.draw(scene, camera, &mut fb)?;
+            for _ in 0..BLOCK.min(a.frames - t.len()) {
+                let start = Instant::now();
+                d.draw(scene, camera, &mut fb)?;
                 t.push(start.elapsed().as_secs_f64() * 1e3);
             }
         }

@@ -718,13 +718,16 @@ fn directional_groups<F: F8>(
                 load(&g.normal[1], i),
                 load(&g.normal[2], i),
             ];
-            let albedo = layout.albedo.then(|| {
-                [
+            // `if`, not `bool::then`: its closure was compiled out of line, without AVX2.
+            let albedo = if layout.albedo {
+                Some([
                     load(&g.albedo[0], i),
                     load(&g.albedo[1], i),
                     load(&g.albedo[2], i),
-                ]
-            });
+                ])
+            } else {
+                None
+            };
             // Empty lanes hold stale ids; `lit` looks them up with `get`, so they are harmless.
             let materials = layout
                 .material

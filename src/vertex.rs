@@ -477,8 +477,10 @@ fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
         let px = F::new(std::array::from_fn(|l| p[l].x)) - splat(eye.x);
         let py = F::new(std::array::from_fn(|l| p[l].y)) - splat(eye.y);
         let pz = F::new(std::array::from_fn(|l| p[l].z)) - splat(eye.z);
-        let cl: [F; 4] =
-            std::array::from_fn(|k| ((c0[k] * px + c1[k] * py) + c2[k] * pz) + c3[k] * one);
+        // Written out, not `array::from_fn`: that stayed an out-of-line call, compiled without
+        // AVX2, once the kernel had two AVX2 entry points.
+        let row = |k: usize| ((c0[k] * px + c1[k] * py) + c2[k] * pz) + c3[k] * one;
+        let cl: [F; 4] = [row(0), row(1), row(2), row(3)];
         let [cx, cy, cz, cw] = cl;
         let finite = cx.is_finite() & cy.is_finite() & cz.is_finite() & cw.is_finite();
         let mut slow = !finite.to_bits();
