@@ -3,8 +3,8 @@
 //! `wide` fixes its width when the crate is compiled: a build without `-C target-cpu` (what a
 //! dependency gets) runs `f32x8` as two SSE halves even on a CPU with AVX2. So the tile phase
 //! (rasterization, g-buffer fill, directional shading, encoding) is written once, generic over
-//! [`F8`]/[`I8`], and instantiated with `wide`'s types (any CPU, and the only instance off
-//! x86-64) and with [`avx2`]'s 256-bit types. The AVX2 instance is compiled twice, into entry
+//! `F8`/`I8`, and instantiated with `wide`'s types (any CPU, and the only instance off
+//! x86-64) and with `avx2`'s 256-bit types. The AVX2 instance is compiled twice, into entry
 //! points with `#[target_feature]`: for the AVX2 tier, and for the AVX-512 tier (the same 8
 //! lanes, with mask registers and EVEX encodings). [`Simd::level`] picks one at run time from
 //! what the CPU has ([`has_avx512`], [`has_avx2`]) and what the options allow. Every
@@ -250,15 +250,17 @@ pub enum Simd {
 }
 
 /// The instance of the kernels that runs: what a [`Simd`] choice comes to on this CPU.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Level {
     /// `wide`'s types, compiled for the crate's target (the only level off x86-64).
     Baseline,
-    /// [`avx2`]'s 256-bit types in functions compiled with AVX2, BMI1/2, LZCNT and POPCNT.
+    /// The `avx2` module's 256-bit types in functions compiled with AVX2, BMI1/2, LZCNT and
+    /// POPCNT.
     Avx2,
     /// The same 256-bit kernels compiled with AVX-512 F/VL/BW/DQ on top: still 8 lanes, but
-    /// LLVM gets 32 vector registers instead of 16 and mask registers, so the tile kernels
-    /// spill less (the smooth-shaded small scenes gained the most, see the README).
+    /// LLVM may use mask registers for compares and blends, EVEX encodings and 512-bit fills,
+    /// and the tile function spills less (the smooth-shaded small scenes gained the most, see
+    /// the README).
     Avx512,
 }
 
