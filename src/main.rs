@@ -264,7 +264,7 @@ struct BenchArgs {
     /// Time every SIMD level this CPU has (--simd auto, avx2, baseline) in turns of 5 frames
     /// within this one process, so a slow spell of a shared host slows them alike; one JSON
     /// line per level.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "out")]
     simd_sweep: bool,
     #[command(flatten)]
     common: Common,
@@ -545,15 +545,6 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
             tegula::target::save_mask(with_suffix(p, ".partial.png"), fb.width, fb.height, &mask)?;
         }
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        }
-    };
     let min = times.iter().cloned().fold(f64::INFINITY, f64::min);
     let med = median(times.clone());
     let stage = |f: &dyn Fn(&tegula::FrameStats) -> std::time::Duration| {
@@ -620,11 +611,10 @@ fn simd_sweep(a: &BenchArgs, scene: &tegula::Scene, camera: &Camera) -> tegula::
     // back into the caches: frame-by-frame turns measured cold caches instead (classroom's
     // frames doubled).
     const BLOCK: usize = 5;
-    for (i, d) in drawers.iter_mut().enumerate() {
+    for d in &mut drawers {
         for _ in 0..a.warmup {
             d.draw(scene, camera, &mut fb)?;
         }
-        times[i].clear();
     }
     while times[0].len() < a.frames {
         for (d, t) in drawers.iter_mut().zip(&mut times) {

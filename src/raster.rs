@@ -5,9 +5,9 @@
 //! an edge is skipped, a block inside all three edges needs no edge test, and the others test
 //! 8 pixels at a time with `wide`'s 8-lane integers. A box less than 32 pixels wide is walked
 //! in columns of 8 instead, one unaligned group of 8 per row, its edge values stepped down the
-//! rows; a box of at most 2×2 pixels is tested pixel by pixel. The visibility buffer keeps the id of the
-//! nearest triangle per pixel; its attributes are interpolated once, afterwards, for the
-//! winner only (see `gbuffer.rs`).
+//! rows; a box of at most 2×2 pixels is tested pixel by pixel. The visibility buffer keeps the
+//! id of the nearest triangle per pixel; its attributes are interpolated once, afterwards, for
+//! the winner only (see `gbuffer.rs`).
 //!
 //! Overflow bound: per tile, an edge that is neither trivially inside nor outside of the
 //! triangle's box within the tile has `|value| <= (|a| + |b|) · span`, with `|a|, |b| < 2^22`
@@ -190,7 +190,7 @@ impl TileRaster {
                 clipped,
                 gpr,
                 &mut ByClosure(|slot, px0, py, cov, z| {
-                    if let Some(pass) = write.write(slot, px0, py, cov, z) {
+                    if let Some(pass) = write.write_at(slot * LANES, px0, py, cov, z) {
                         each_lane(pass, slot, gpr, &mut on_pass);
                     }
                 }),
@@ -202,8 +202,8 @@ impl TileRaster {
         } else if bx1 - bx0 < COLUMNS * LANES as i32 {
             // At most 32 pixels wide (most triangles of a mid-sized mesh, and the parts of
             // bigger ones a tile clips): columns of 8 pixels, each one unaligned group per row,
-            // where the aligned blocks would often take two; cheaper than classifying blocks
-            // until the box is wider (measured with callgrind over 4, 8 and all widths).
+            // where the aligned blocks would often take two. Of limits of 16, 24, 32, 64 px
+            // and every width, 32 ran the fewest instructions (callgrind).
             let mut x = bx0;
             while x <= bx1 {
                 let x1 = (x + LANES as i32 - 1).min(bx1);
@@ -274,51 +274,38 @@ struct DepthWrite<'a, F: F8> {
 }
 
 impl<F: F8> DepthWrite<'_, F> {
-    /// Tests and writes one group; the lanes that passed, if any.
+    /// Tests and writes the 8 pixels from tile-local pixel index `at` on (a group's start,
+    /// `slot · 8`, or, for a column, anywhere in a row with 8 pixels left); the lanes that
+    /// passed, if any.
     #[inline(always)]
-    fn write(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F) -> Option<F::I> {
-        let (Some(d), Some(v)) = (self.depth.get_mut(slot), self.vis.get_mut(slot)) else {
-            return None;
-        };
-        let old = F::from_wide(*d);
-        let pass = depth_pass(z, old, cov, self.t, self.id, px0, py, self.alpha);
-        if pass.none() {
-            return None;
-        }
-        *d = pass.to_bits().blend(z, old).to_wide();
-        *v = pass.blend(self.id_v, F::I::from_wide(*v)).to_wide();
-        Some(pass)
-    }
-}
-
-impl<F: F8> DepthWrite<'_, F> {
-    /// [`DepthWrite::write`] of the 8 pixels from tile-local pixel index `at` on (`at % 8` may
-    /// be anything; the 8 stay within one row of the tile).
-    #[inline(always)]
-    fn write_at(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) {
+    fn write_at(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) -> Option<F::I> {
         let depth: &mut [f32] = bytemuck::cast_slice_mut(self.depth);
-        let Some(d) = depth.get_mut(at..at + LANES) else {
-            return;
+        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
+        let (Some(d), Some(v)) = (depth.get_mut(at..at + LANES), vis.get_mut(at..at + LANES))
+        else {
+            return None;
         };
-        let d: &mut [f32; LANES] = d.try_into().expect("8 lanes");
+        let (Ok(d), Ok(v)) = (
+            <&mut [f32; LANES]>::try_from(d),
+            <&mut [i32; LANES]>::try_from(v),
+        ) else {
+            return None;
+        };
         let old = F::new(*d);
         let pass = depth_pass(z, old, cov, self.t, self.id, px0, py, self.alpha);
         if pass.none() {
-            return;
+            return None;
         }
         *d = pass.to_bits().blend(z, old).to_array();
-        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
-        if let Some(v) = vis.get_mut(at..at + LANES) {
-            let v: &mut [i32; LANES] = v.try_into().expect("8 lanes");
-            *v = pass.blend(self.id_v, F::I::new(*v)).to_array();
-        }
+        *v = pass.blend(self.id_v, F::I::new(*v)).to_array();
+        Some(pass)
     }
 }
 
 impl<F: F8> Rows<F> for DepthWrite<'_, F> {
     #[inline(always)]
     fn row(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F) {
-        self.write(slot, px0, py, cov, z);
+        self.write_at(slot * LANES, px0, py, cov, z);
     }
 }
 

@@ -31,10 +31,6 @@ pub(crate) trait F8:
     fn splat(v: f32) -> Self;
     /// From an array, lane 0 first.
     fn new(v: [f32; 8]) -> Self;
-    /// From a `wide` vector (the tile buffers' storage type).
-    fn from_wide(v: f32x8) -> Self;
-    /// As a `wide` vector.
-    fn to_wide(self) -> f32x8;
     /// The lanes as an array.
     fn to_array(self) -> [f32; 8];
     /// `self < rhs ? rhs : self` per lane.
@@ -79,8 +75,6 @@ pub(crate) trait I8:
     fn new(v: [i32; 8]) -> Self;
     /// From a `wide` vector (the tile buffers' storage type).
     fn from_wide(v: i32x8) -> Self;
-    /// As a `wide` vector.
-    fn to_wide(self) -> i32x8;
     /// The lanes as an array.
     fn to_array(self) -> [i32; 8];
     /// Shift every lane left by `N` bits.
@@ -123,14 +117,6 @@ impl F8 for f32x8 {
     #[inline(always)]
     fn new(v: [f32; 8]) -> Self {
         f32x8::new(v)
-    }
-    #[inline(always)]
-    fn from_wide(v: f32x8) -> Self {
-        v
-    }
-    #[inline(always)]
-    fn to_wide(self) -> f32x8 {
-        self
     }
     #[inline(always)]
     fn to_array(self) -> [f32; 8] {
@@ -195,10 +181,6 @@ impl I8 for i32x8 {
     #[inline(always)]
     fn from_wide(v: i32x8) -> Self {
         v
-    }
-    #[inline(always)]
-    fn to_wide(self) -> i32x8 {
-        self
     }
     #[inline(always)]
     fn to_array(self) -> [i32; 8] {
@@ -418,14 +400,6 @@ pub(crate) mod avx2 {
             F(avx!(_mm256_loadu_ps(v.as_ptr())))
         }
         #[inline(always)]
-        fn from_wide(v: wide::f32x8) -> F {
-            F(avx!(_mm256_loadu_ps(v.as_array_ref().as_ptr())))
-        }
-        #[inline(always)]
-        fn to_wide(self) -> wide::f32x8 {
-            wide::f32x8::new(self.to_array())
-        }
-        #[inline(always)]
         fn to_array(self) -> [f32; 8] {
             let mut out = [0.0f32; 8];
             avx!(_mm256_storeu_ps(out.as_mut_ptr(), self.0));
@@ -509,10 +483,6 @@ pub(crate) mod avx2 {
         #[inline(always)]
         fn from_wide(v: wide::i32x8) -> I {
             I(avx!(_mm256_loadu_si256(v.as_array_ref().as_ptr().cast())))
-        }
-        #[inline(always)]
-        fn to_wide(self) -> wide::i32x8 {
-            wide::i32x8::new(self.to_array())
         }
         #[inline(always)]
         fn to_array(self) -> [i32; 8] {
@@ -643,7 +613,6 @@ mod tests {
                 0,
                 0,
             ],
-            bits(F::from_wide(x.to_wide()).to_array()),
         ]
     }
 
