@@ -352,24 +352,33 @@ impl<'a> FrameTris<'a> {
         ])
     }
 
-    /// The classification of source triangle `src`, which the front end binned (so it
-    /// passed [`classify`](crate::setup::classify) with these corners and this viewport).
-    #[inline(always)]
-    fn classify_source(&self, src: u32) -> Option<crate::setup::Classified> {
-        let t = self.scene.triangles.get(src as usize)?;
-        let sv = self.corners(t)?;
-        Some(classify_binned(sv, &self.vp))
-    }
-
     /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.
     #[inline(always)]
     pub fn setup(&self, chunk: usize, r: TriRef) -> Option<(TriSetup, u32)> {
+        self.setup_before(chunk, r, f32::INFINITY)
+    }
+
+    /// [`FrameTris::setup`], or `None` without setting it up when the triangle lies wholly at
+    /// or behind depth `behind` (its nearest corner is not in front of it): then none of its
+    /// fragments passes `LESS` where every stored depth is at most `behind`. With unorm depth
+    /// `behind` must be a whole number, as every stored value is, since fragments are rounded
+    /// (one at `zmin >= behind` then rounds to no less than `behind`).
+    #[inline(always)]
+    pub fn setup_before(&self, chunk: usize, r: TriRef, behind: f32) -> Option<(TriSetup, u32)> {
         if r & STORED != 0 {
             let local = r & !STORED;
             let t = *self.chunks.get(chunk)?.tris.get(local as usize)?;
+            if t.zmin >= behind {
+                return None;
+            }
             Some((self.shift_setup(t), stored_id(chunk, local)))
         } else {
-            let c = self.classify_source(r)?;
+            let t = self.scene.triangles.get(r as usize)?;
+            let sv = self.corners(t)?;
+            if sv[0].s.z.min(sv[1].s.z).min(sv[2].s.z) >= behind {
+                return None;
+            }
+            let c = classify_binned(sv, &self.vp);
             Some((self.shift_setup(raster_setup(&c, &self.vp, 0)), r))
         }
     }

@@ -19,7 +19,7 @@ use crate::raster::{count_coverage, mark_partial, AlphaTest, TileRaster};
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
-    classify, raster_setup, setup_triangle, Rejected, SetupVertex, FLAG_ALPHA_TEST,
+    classify, raster_setup, setup_triangle, Rejected, SetupVertex, TriSetup, FLAG_ALPHA_TEST,
     FLAG_TRANSPARENT,
 };
 use crate::shade::{
@@ -192,6 +192,9 @@ pub struct FrameStats {
     pub tile_time: Duration,
     /// CPU time of the transparent pass, summed over tiles and threads.
     pub transparent_cpu_time: Duration,
+    /// Opaque triangles skipped in a tile before set-up because they lay wholly behind
+    /// everything the tile held by then (summed over tiles and sample positions).
+    pub depth_culled: u64,
 }
 
 /// Renders scenes; keeps its thread pool and buffers across frames.
@@ -302,11 +305,20 @@ struct TileCtx<'a> {
     shifts: &'a [[i32; 2]],
     /// Stored value of the depth clear.
     far: f32,
-    /// Nanoseconds spent in the transparent pass, summed over tiles.
-    transparent_ns: &'a std::sync::atomic::AtomicU64,
+    /// Counters summed over the frame's tiles.
+    counters: &'a TileCounters,
     /// The instance of the tile kernels to run (what the CPU has and the options allow).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     level: Level,
+}
+
+/// What the tile workers count for [`FrameStats`], summed over tiles.
+#[derive(Default)]
+struct TileCounters {
+    /// Nanoseconds spent in the transparent pass.
+    transparent_ns: std::sync::atomic::AtomicU64,
+    /// Opaque bin entries skipped before set-up, wholly behind their tile's depth bound.
+    depth_culled: std::sync::atomic::AtomicU64,
 }
 
 impl<'a> TileCtx<'a> {
@@ -319,7 +331,7 @@ impl<'a> TileCtx<'a> {
         lights: &'a FrameLights,
         shading: Shading,
         shifts: &'a [[i32; 2]],
-        transparent_ns: &'a std::sync::atomic::AtomicU64,
+        counters: &'a TileCounters,
     ) -> TileCtx<'a> {
         let scene = tris.scene;
         TileCtx {
@@ -333,7 +345,7 @@ impl<'a> TileCtx<'a> {
             cluster: opts.cluster_lights,
             shifts,
             far: tris.vp.depth.clear_value(),
-            transparent_ns,
+            counters,
             level: opts.simd.level(),
         }
     }
@@ -434,7 +446,7 @@ impl Renderer {
 
             let tris = self.frame_tris(scene, n_chunks, vp);
             let (shifts, n_shifts) = opts.sample_shifts(&vp);
-            let transparent_ns = Default::default();
+            let counters = TileCounters::default();
             let ctx = TileCtx::new(
                 grid,
                 &tris,
@@ -443,7 +455,7 @@ impl Renderer {
                 &self.lights,
                 opts.shading,
                 &shifts[..n_shifts],
-                &transparent_ns,
+                &counters,
             );
             let mut rows = split_target(&mut target, &grid);
             let tiles = rows.tiles();
@@ -453,8 +465,10 @@ impl Renderer {
                 .into_par_iter()
                 .for_each(|tt| workers.with(size, |wk| run_tile(wk, tt, &ctx)));
             stats.tile_time = t3.elapsed();
-            stats.transparent_cpu_time =
-                Duration::from_nanos(transparent_ns.load(std::sync::atomic::Ordering::Relaxed));
+            let load =
+                |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+            stats.transparent_cpu_time = Duration::from_nanos(load(&counters.transparent_ns));
+            stats.depth_culled = load(&counters.depth_culled);
             Ok(stats)
         });
         r
@@ -527,7 +541,7 @@ impl Renderer {
             let rays = RayFrame::new(camera, w, h);
             let tris = self.frame_tris(scene, 0, Viewport::new(w, h));
             let shifts = [[0, 0]];
-            let transparent_ns = Default::default();
+            let counters = TileCounters::default();
             let ctx = TileCtx::new(
                 grid,
                 &tris,
@@ -536,7 +550,7 @@ impl Renderer {
                 &self.lights,
                 Shading::Deferred,
                 &shifts,
-                &transparent_ns,
+                &counters,
             );
             let mut rows = split_target(&mut target, &grid);
             let tiles = rows.tiles();
@@ -1154,17 +1168,11 @@ fn draw_tile<F: F8>(
     wk.raster.clear_to(c.far);
     match c.shading {
         Shading::Deferred => {
-            for (ci, chunk) in c.tris.chunks.iter().enumerate() {
-                let bin = chunk.bin(tile);
-                for (k, &r) in bin.iter().enumerate() {
-                    if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
-                        c.tris.prefetch(ci, ahead);
-                    }
-                    if let Some((t, id)) = c.tris.setup(ci, r) {
-                        wk.raster.draw_v::<F>(&rect, &t, id, c.tris);
-                    }
-                }
-            }
+            let mut draw = DrawDepth::<F> {
+                tris: c.tris,
+                lanes: std::marker::PhantomData,
+            };
+            draw_bins(&mut wk.raster, c, tile, &rect, &mut draw);
             let mut target = target.filter(|_| !transparent);
             if let Some(rows) = target.as_deref_mut() {
                 if flat_direct(&c.params, c.lights, c.layout) {
@@ -1184,35 +1192,160 @@ fn draw_tile<F: F8>(
             wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
             wk.color.clear();
             let size = wk.raster.size();
-            for (ci, chunk) in c.tris.chunks.iter().enumerate() {
-                for &r in chunk.bin(tile) {
-                    let Some((t, id)) = c.tris.setup(ci, r) else {
-                        continue;
-                    };
-                    let Some(attr) = c.tris.attr(id) else {
-                        continue;
-                    };
-                    let data = TriData::new(c.scene, c.layout, attr.src as usize);
-                    let (color, lights) = (&mut wk.color, &wk.lights);
-                    wk.raster.draw_each(&rect, &t, id, c.tris, |x, y| {
-                        color.set(
-                            y * size + x,
-                            shade_fragment(c, lights, &attr, &data, &rect, x, y),
-                        );
-                    });
-                }
-            }
+            let mut draw = DrawShaded {
+                c,
+                color: &mut wk.color,
+                lights: &wk.lights,
+                size,
+            };
+            draw_bins(&mut wk.raster, c, tile, &rect, &mut draw);
         }
     }
     if transparent {
         let t = Instant::now();
         transparent_pass(wk, c, tile, &rect);
-        c.transparent_ns.fetch_add(
+        c.counters.transparent_ns.fetch_add(
             t.elapsed().as_nanos() as u64,
             std::sync::atomic::Ordering::Relaxed,
         );
     }
     false
+}
+
+/// Sets up every opaque bin entry of `tile`, chunk by chunk in submission order, and hands it
+/// to `draw` with the tile's depth buffer, except the triangles that lie wholly behind the
+/// [`DepthBound`] (counted in the context's `depth_culled`).
+#[inline(always)]
+fn draw_bins(
+    raster: &mut TileRaster,
+    c: &TileCtx<'_>,
+    tile: usize,
+    rect: &TileRect,
+    draw: &mut impl DrawTri,
+) {
+    let mut bound = DepthBound::new(c.far, c.tris.vp.depth.unorm_scale().is_some());
+    let mut culled = 0u64;
+    for (ci, chunk) in c.tris.chunks.iter().enumerate() {
+        let bin = chunk.bin(tile);
+        let mut k = 0;
+        while k < bin.len() {
+            // Up to the next refresh, a loop without calls: the refresh (out of line) inside
+            // it cost the loop its vector registers (+3% instructions on grid_100k).
+            let (start, far) = (k, bound.far);
+            let end = bin.len().min(k + bound.left());
+            while k < end {
+                if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
+                    c.tris.prefetch(ci, ahead);
+                }
+                match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, far)) {
+                    Some((t, id)) => draw.draw(raster, rect, &t, id),
+                    None => culled += 1,
+                }
+                k += 1;
+            }
+            bound.advance(end - start, raster, rect);
+        }
+    }
+    if culled > 0 {
+        c.counters
+            .depth_culled
+            .fetch_add(culled, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// What [`draw_bins`] does with each triangle it sets up. A trait with an
+/// `#[inline(always)]` method rather than a closure: a closure stayed a call per triangle
+/// (grid_100k: 150 → 276 M instructions per frame).
+trait DrawTri {
+    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32);
+}
+
+/// Deferred shading: depth and visibility only.
+struct DrawDepth<'a, F> {
+    tris: &'a FrameTris<'a>,
+    lanes: std::marker::PhantomData<F>,
+}
+
+impl<F: F8> DrawTri for DrawDepth<'_, F> {
+    #[inline(always)]
+    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32) {
+        raster.draw_v::<F>(rect, t, id, self.tris);
+    }
+}
+
+/// Forward shading: every fragment that passes is shaded into the tile's colour.
+struct DrawShaded<'a, 'c> {
+    c: &'a TileCtx<'c>,
+    color: &'a mut TileColor,
+    lights: &'a TileLights,
+    size: usize,
+}
+
+impl DrawTri for DrawShaded<'_, '_> {
+    #[inline(always)]
+    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32) {
+        let c = self.c;
+        let Some(attr) = c.tris.attr(id) else {
+            return;
+        };
+        let data = TriData::new(c.scene, c.layout, attr.src as usize);
+        let (color, lights, size) = (&mut *self.color, self.lights, self.size);
+        raster.draw_each(rect, t, id, c.tris, |x, y| {
+            color.set(
+                y * size + x,
+                shade_fragment(c, lights, &attr, &data, rect, x, y),
+            );
+        });
+    }
+}
+
+/// The farthest depth a tile holds, refreshed every [`DepthBound::EVERY`] bin entries: a
+/// triangle wholly at or behind it is skipped before set-up (hidden surfaces of big meshes,
+/// such as a closed mesh's back faces drawn after its front).
+struct DepthBound {
+    /// No stored depth of the tile is farther (the clear value until the tile is covered).
+    far: f32,
+    /// Unorm depth: the bound must be a whole number.
+    unorm: bool,
+    /// Bin entries seen, and the count at which the next refresh falls.
+    seen: u32,
+    next: u32,
+}
+
+impl DepthBound {
+    /// Bin entries before the first refresh; the refreshes then fall at twice the count of the
+    /// last (a refresh reads the whole tile's depth, so their cost stays below two reads per
+    /// ... entries).
+    const FIRST: u32 = 64;
+
+    fn new(clear: f32, unorm: bool) -> DepthBound {
+        DepthBound {
+            far: clear,
+            unorm,
+            seen: 0,
+            next: Self::FIRST,
+        }
+    }
+
+    /// Bin entries until the next refresh (at least 1).
+    #[inline(always)]
+    fn left(&self) -> usize {
+        (self.next - self.seen) as usize
+    }
+
+    /// Counts `n <= left()` more entries drawn, refreshing the bound when they reach the next
+    /// refresh.
+    #[inline(always)]
+    fn advance(&mut self, n: usize, raster: &TileRaster, rect: &TileRect) {
+        self.seen += n as u32;
+        if self.seen == self.next {
+            self.next = self.next.saturating_mul(2);
+            let far = raster.max_depth(rect.w as usize, rect.h as usize);
+            // Unorm depths are whole numbers (see `FrameTris::setup_before`): `ceil` keeps the
+            // bound one even if a stored value were not.
+            self.far = if self.unorm { far.ceil() } else { far };
+        }
+    }
 }
 
 /// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie

@@ -81,6 +81,32 @@ impl TileRaster {
         self.vis.fill(i32x8::splat(NO_TRIANGLE as i32));
     }
 
+    /// The farthest depth stored in the tile-local pixels `[0, w) × [0, h)`: no fragment at or
+    /// behind it can pass `LESS` anywhere in them.
+    ///
+    /// Out of line, in `wide`'s lanes: called a few times per tile, and inlined into the
+    /// rasterizer's loop it cost that loop registers. `fast_max` (`maxps`) is exact here:
+    /// stored depths are never NaN.
+    #[inline(never)]
+    pub fn max_depth(&self, w: usize, h: usize) -> f32 {
+        let (w, h) = (w.min(self.size), h.min(self.size));
+        let gpr = self.size / LANES;
+        let (full, rest) = (w / LANES, w % LANES);
+        let mut m = f32x8::splat(f32::NEG_INFINITY);
+        let mut tail = f32::NEG_INFINITY;
+        for row in self.depth.chunks_exact(gpr).take(h) {
+            for &g in &row[..full] {
+                m = m.fast_max(g);
+            }
+            if let Some(g) = row.get(full).filter(|_| rest > 0) {
+                for &d in &g.as_array_ref()[..rest] {
+                    tail = tail.max(d);
+                }
+            }
+        }
+        m.as_array_ref().iter().fold(tail, |a, &b| a.max(b))
+    }
+
     /// Depth of tile-local pixel `(x, y)`.
     #[inline]
     pub fn depth_at(&self, x: usize, y: usize) -> f32 {
@@ -747,6 +773,27 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn max_depth_reads_only_the_tiles_pixels_on_the_target() {
+        let mut r = TileRaster::new(16);
+        r.clear_to(0.25);
+        // Off the 13 × 9 rectangle: ignored, however far.
+        r.set(13, 0, 0.9, 1);
+        r.set(0, 9, 0.9, 1);
+        r.set(15, 15, 0.9, 1);
+        assert_eq!(r.max_depth(13, 9), 0.25);
+        // In its last, partial group, and in a whole group.
+        r.set(12, 8, 0.5, 1);
+        assert_eq!(r.max_depth(13, 9), 0.5);
+        r.set(3, 2, 0.75, 1);
+        assert_eq!(r.max_depth(13, 9), 0.75);
+        assert_eq!(r.max_depth(16, 16), 0.9);
+        // Reversed-Z stores negated depths.
+        r.clear_to(-0.5);
+        r.set(7, 7, -0.25, 1);
+        assert_eq!(r.max_depth(16, 16), -0.25);
     }
 
     #[test]

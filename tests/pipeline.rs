@@ -205,3 +205,98 @@ fn nan_inf_and_degenerate_triangles_are_dropped() {
         .all(|d| d.is_finite() && (0.0..=1.0).contains(d)));
     assert!(fb.color.iter().any(|p| p[0] > 0));
 }
+
+/// A screen-filling occluder, a dense grid of small triangles behind it and a quad that crosses
+/// it, in the order `occluder_first` says; unlit materials red, green and blue.
+fn hidden_grid(occluder_first: bool) -> Scene {
+    let mut b = SceneBuilder::new();
+    let red = b.material(Material::diffuse("red", Vec3::X));
+    let green = b.material(Material::diffuse("green", Vec3::Y));
+    let blue = b.material(Material::diffuse("blue", Vec3::Z));
+    let quad = |b: &mut SceneBuilder, p: [Vec3; 4], m: u32| {
+        let v: Vec<u32> = p
+            .iter()
+            .map(|&p| b.vertex(p, Some(Vec3::Z), None))
+            .collect();
+        b.triangle([v[0], v[1], v[2]], m);
+        b.triangle([v[0], v[2], v[3]], m);
+    };
+    let occluder = |b: &mut SceneBuilder| {
+        let c = |x: f32, y: f32| Vec3::new(x, y, 0.5);
+        quad(
+            b,
+            [c(-3.0, -3.0), c(3.0, -3.0), c(3.0, 3.0), c(-3.0, 3.0)],
+            red,
+        );
+    };
+    if occluder_first {
+        occluder(&mut b);
+    }
+    // About 1.5 px cells: over 200 bin entries per 16 px tile, so the bound is refreshed.
+    let n = 80;
+    let step = 6.0 / n as f32;
+    for j in 0..n {
+        for i in 0..n {
+            let (x, y) = (-3.0 + i as f32 * step, -3.0 + j as f32 * step);
+            let c = |dx: f32, dy: f32| Vec3::new(x + dx, y + dy, -1.0);
+            quad(
+                &mut b,
+                [c(0.0, 0.0), c(step, 0.0), c(step, step), c(0.0, step)],
+                green,
+            );
+        }
+    }
+    if !occluder_first {
+        occluder(&mut b);
+    }
+    // Tilted from z = 0 to z = 1: its near half pierces the occluder, so it must be drawn even
+    // after the tiles have a depth bound.
+    let c = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+    quad(
+        &mut b,
+        [
+            c(-0.5, -0.5, 1.0),
+            c(0.5, -0.5, 1.0),
+            c(0.5, 0.5, 0.0),
+            c(-0.5, 0.5, 0.0),
+        ],
+        blue,
+    );
+    b.build(support::unlit()).unwrap()
+}
+
+#[test]
+fn triangles_behind_a_tiles_depth_bound_are_skipped_and_the_image_is_unchanged() {
+    use tegula::pipeline::Shading;
+    use tegula::vertex::DepthFormat;
+    let c = cam(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 0.1, 10.0);
+    let (front, back) = (hidden_grid(true), hidden_grid(false));
+    for depth in [DepthFormat::D32f, DepthFormat::D16, DepthFormat::D32fRev] {
+        for shading in [Shading::Deferred, Shading::Forward] {
+            for threads in [1, 2] {
+                let o = RenderOptions {
+                    threads,
+                    tile_size: 16,
+                    depth,
+                    shading,
+                    ..RenderOptions::default()
+                };
+                let what = format!("{depth:?} {shading:?} threads={threads}");
+                let render = |s: &Scene| {
+                    let mut r = Renderer::new(o.clone()).unwrap();
+                    let mut fb = tegula::Framebuffer::new(96, 96, true).unwrap();
+                    let stats = r.render(s, &c, &mut fb).unwrap();
+                    (fb, stats.depth_culled)
+                };
+                let (a, culled) = render(&front);
+                let (b, _) = render(&back);
+                // Most of the grid comes after the occluder covers its tiles.
+                assert!(culled > 1000, "{what}: {culled} culled");
+                assert_eq!(a.color, b.color, "{what}: colour");
+                assert_eq!(a.depth, b.depth, "{what}: depth");
+                assert_eq!(a.pixel(48, 48), [0, 0, 255, 255], "{what}: crossing quad");
+                assert_eq!(a.pixel(2, 2), [255, 0, 0, 255], "{what}: occluder");
+            }
+        }
+    }
+}
