@@ -8,6 +8,7 @@
 //! contiguous slice. All buffers are kept across frames.
 
 use crate::limits::CHUNK_LOCAL_BITS;
+use crate::raster::DepthBound;
 use crate::scene::Scene;
 use crate::setup::{
     attr_from_corners, classify_binned, raster_setup, SetupVertex, TriAttr, TriSetup,
@@ -355,30 +356,44 @@ impl<'a> FrameTris<'a> {
     /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.
     #[inline(always)]
     pub fn setup(&self, chunk: usize, r: TriRef) -> Option<(TriSetup, u32)> {
-        self.setup_before(chunk, r, f32::INFINITY)
-    }
-
-    /// [`FrameTris::setup`], or `None` without setting it up when the triangle lies wholly at
-    /// or behind depth `behind` (its nearest corner is not in front of it): then none of its
-    /// fragments passes `LESS` where every stored depth is at most `behind`. With unorm depth
-    /// `behind` must be a whole number, as every stored value is, since fragments are rounded
-    /// (one at `zmin >= behind` then rounds to no less than `behind`).
-    #[inline(always)]
-    pub fn setup_before(&self, chunk: usize, r: TriRef, behind: f32) -> Option<(TriSetup, u32)> {
         if r & STORED != 0 {
             let local = r & !STORED;
             let t = *self.chunks.get(chunk)?.tris.get(local as usize)?;
-            if t.zmin >= behind {
+            Some((self.shift_setup(t), stored_id(chunk, local)))
+        } else {
+            let sv = self.corners(self.scene.triangles.get(r as usize)?)?;
+            let c = classify_binned(sv, &self.vp);
+            Some((self.shift_setup(raster_setup(&c, &self.vp, 0)), r))
+        }
+    }
+
+    /// [`FrameTris::setup`], or `None` without setting it up when `bound` shows that the
+    /// triangle lies wholly behind what the tile holds where it could draw.
+    #[inline(always)]
+    pub fn setup_before(
+        &self,
+        chunk: usize,
+        r: TriRef,
+        bound: &DepthBound,
+    ) -> Option<(TriSetup, u32)> {
+        if r & STORED != 0 {
+            let local = r & !STORED;
+            let t = *self.chunks.get(chunk)?.tris.get(local as usize)?;
+            if bound.hides(t.zmin) || bound.hides_box(t.zmin, t.bbox) {
                 return None;
             }
             Some((self.shift_setup(t), stored_id(chunk, local)))
         } else {
             let t = self.scene.triangles.get(r as usize)?;
             let sv = self.corners(t)?;
-            if sv[0].s.z.min(sv[1].s.z).min(sv[2].s.z) >= behind {
+            let zmin = sv[0].s.z.min(sv[1].s.z).min(sv[2].s.z);
+            if bound.hides(zmin) {
                 return None;
             }
             let c = classify_binned(sv, &self.vp);
+            if bound.hides_box(zmin, c.bbox) {
+                return None;
+            }
             Some((self.shift_setup(raster_setup(&c, &self.vp, 0)), r))
         }
     }

@@ -15,7 +15,7 @@ use crate::error::{invalid, Error, Result};
 use crate::gbuffer::TriData;
 use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::limits;
-use crate::raster::{count_coverage, mark_partial, AlphaTest, TileRaster};
+use crate::raster::{count_coverage, mark_partial, AlphaTest, DepthBound, TileRaster};
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
@@ -1172,7 +1172,7 @@ fn draw_tile<F: F8>(
                 tris: c.tris,
                 lanes: std::marker::PhantomData,
             };
-            draw_bins(&mut wk.raster, c, tile, &rect, &mut draw);
+            draw_bins::<F>(&mut wk.raster, c, tile, &rect, &mut draw);
             let mut target = target.filter(|_| !transparent);
             if let Some(rows) = target.as_deref_mut() {
                 if flat_direct(&c.params, c.lights, c.layout) {
@@ -1198,7 +1198,7 @@ fn draw_tile<F: F8>(
                 lights: &wk.lights,
                 size,
             };
-            draw_bins(&mut wk.raster, c, tile, &rect, &mut draw);
+            draw_bins::<F>(&mut wk.raster, c, tile, &rect, &mut draw);
         }
     }
     if transparent {
@@ -1216,14 +1216,14 @@ fn draw_tile<F: F8>(
 /// to `draw` with the tile's depth buffer, except the triangles that lie wholly behind the
 /// [`DepthBound`] (counted in the context's `depth_culled`).
 #[inline(always)]
-fn draw_bins(
+fn draw_bins<F: F8>(
     raster: &mut TileRaster,
     c: &TileCtx<'_>,
     tile: usize,
     rect: &TileRect,
     draw: &mut impl DrawTri,
 ) {
-    let mut bound = DepthBound::new(c.far, c.tris.vp.depth.unorm_scale().is_some());
+    let mut bound = DepthBound::new(c.far, c.tris.vp.depth.unorm_scale().is_some(), rect);
     let mut culled = 0u64;
     for (ci, chunk) in c.tris.chunks.iter().enumerate() {
         let bin = chunk.bin(tile);
@@ -1231,19 +1231,19 @@ fn draw_bins(
         while k < bin.len() {
             // Up to the next refresh, a loop without calls: the refresh (out of line) inside
             // it cost the loop its vector registers (+3% instructions on grid_100k).
-            let (start, far) = (k, bound.far);
+            let start = k;
             let end = bin.len().min(k + bound.left());
             while k < end {
                 if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
                     c.tris.prefetch(ci, ahead);
                 }
-                match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, far)) {
+                match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, &bound)) {
                     Some((t, id)) => draw.draw(raster, rect, &t, id),
                     None => culled += 1,
                 }
                 k += 1;
             }
-            bound.advance(end - start, raster, rect);
+            bound.advance::<F>(end - start, raster);
         }
     }
     if culled > 0 {
@@ -1296,55 +1296,6 @@ impl DrawTri for DrawShaded<'_, '_> {
                 shade_fragment(c, lights, &attr, &data, rect, x, y),
             );
         });
-    }
-}
-
-/// The farthest depth a tile holds, refreshed every [`DepthBound::EVERY`] bin entries: a
-/// triangle wholly at or behind it is skipped before set-up (hidden surfaces of big meshes,
-/// such as a closed mesh's back faces drawn after its front).
-struct DepthBound {
-    /// No stored depth of the tile is farther (the clear value until the tile is covered).
-    far: f32,
-    /// Unorm depth: the bound must be a whole number.
-    unorm: bool,
-    /// Bin entries seen, and the count at which the next refresh falls.
-    seen: u32,
-    next: u32,
-}
-
-impl DepthBound {
-    /// Bin entries before the first refresh; the refreshes then fall at twice the count of the
-    /// last (a refresh reads the whole tile's depth, so their cost stays below two reads per
-    /// ... entries).
-    const FIRST: u32 = 64;
-
-    fn new(clear: f32, unorm: bool) -> DepthBound {
-        DepthBound {
-            far: clear,
-            unorm,
-            seen: 0,
-            next: Self::FIRST,
-        }
-    }
-
-    /// Bin entries until the next refresh (at least 1).
-    #[inline(always)]
-    fn left(&self) -> usize {
-        (self.next - self.seen) as usize
-    }
-
-    /// Counts `n <= left()` more entries drawn, refreshing the bound when they reach the next
-    /// refresh.
-    #[inline(always)]
-    fn advance(&mut self, n: usize, raster: &TileRaster, rect: &TileRect) {
-        self.seen += n as u32;
-        if self.seen == self.next {
-            self.next = self.next.saturating_mul(2);
-            let far = raster.max_depth(rect.w as usize, rect.h as usize);
-            // Unorm depths are whole numbers (see `FrameTris::setup_before`): `ceil` keeps the
-            // bound one even if a stored value were not.
-            self.far = if self.unorm { far.ceil() } else { far };
-        }
     }
 }
 

@@ -28,6 +28,130 @@ pub const NO_TRIANGLE: u32 = u32::MAX;
 const COLUMNS: i32 = 4;
 const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 
+/// Bin entries before a tile's first [`DepthBound`] refresh.
+const BOUND_FIRST: u32 = 64;
+/// Blocks of the largest tile, 128 px (8 × 8 pixels each).
+const MAX_BLOCKS: usize = (crate::limits::MAX_TILE_SIZE as usize / LANES).pow(2);
+
+/// How far back a tile's depth buffer reaches, per 8 × 8 block and over the tile, refreshed
+/// from the buffer after 64, 128, 256, ... bin entries (so the refreshes cost less than two
+/// reads of the buffer per 64 entries): a triangle wholly at or behind the bound of every block
+/// it could draw in cannot pass `LESS` there, and is skipped before set-up. Until a block is
+/// covered its bound is the clear value, which hides nothing.
+///
+/// Unorm depth: every stored value is a whole number and every fragment is rounded, so a
+/// fragment at `z >= zmin >= b` (with `b` whole) rounds to no less than `b`; the bounds are
+/// rounded up to whole numbers to keep that true whatever the buffer holds.
+pub struct DepthBound {
+    /// The farthest of the blocks' bounds.
+    far: f32,
+    /// The nearest of the blocks' bounds: a triangle in front of it is visible somewhere, as
+    /// far as blocks can tell.
+    near: f32,
+    blocks: [f32; MAX_BLOCKS],
+    /// Blocks per row of `blocks`.
+    per_row: usize,
+    rect: TileRect,
+    unorm: bool,
+    /// Bin entries seen, and the count at which the next refresh falls.
+    seen: u32,
+    next: u32,
+}
+
+impl DepthBound {
+    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`.
+    pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
+        DepthBound {
+            far: clear,
+            near: clear,
+            blocks: [clear; MAX_BLOCKS],
+            per_row: 0,
+            rect: *rect,
+            unorm,
+            seen: 0,
+            next: BOUND_FIRST,
+        }
+    }
+
+    /// Whether nothing at or behind `zmin` can pass anywhere in the tile.
+    #[inline(always)]
+    pub fn hides(&self, zmin: f32) -> bool {
+        zmin >= self.far
+    }
+
+    /// Whether nothing at or behind `zmin` can pass in the pixel box `bbox` (inclusive, target
+    /// pixels). Only boxes within 2 × 2 blocks are looked up; larger ones are not hidden.
+    #[inline(always)]
+    pub fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool {
+        if zmin < self.near {
+            return false;
+        }
+        let r = &self.rect;
+        let x0 = (bbox[0] - r.x0).max(0);
+        let y0 = (bbox[1] - r.y0).max(0);
+        let x1 = (bbox[2] - r.x0).min(r.w - 1);
+        let y1 = (bbox[3] - r.y0).min(r.h - 1);
+        if x0 > x1 || y0 > y1 {
+            return false;
+        }
+        let (bx0, by0, bx1, by1) = (x0 >> 3, y0 >> 3, x1 >> 3, y1 >> 3);
+        if bx1 - bx0 > 1 || by1 - by0 > 1 {
+            return false;
+        }
+        let at = |bx: i32, by: i32| {
+            self.blocks
+                .get(by as usize * self.per_row + bx as usize)
+                .copied()
+                .unwrap_or(f32::INFINITY)
+        };
+        let m = at(bx0, by0)
+            .max(at(bx1, by0))
+            .max(at(bx0, by1))
+            .max(at(bx1, by1));
+        zmin >= m
+    }
+
+    /// Bin entries until the next refresh (at least 1).
+    #[inline(always)]
+    pub fn left(&self) -> usize {
+        (self.next - self.seen) as usize
+    }
+
+    /// Counts `n <= left()` more entries drawn into `raster`, refreshing the bounds from it
+    /// when they reach the next refresh.
+    #[inline(always)]
+    pub(crate) fn advance<F: F8>(&mut self, n: usize, raster: &TileRaster) {
+        self.seen += n as u32;
+        if self.seen == self.next {
+            self.next = self.next.saturating_mul(2);
+            self.refresh::<F>(raster);
+        }
+    }
+
+    /// Outside the loop over bin entries (see `pipeline::draw_bins`), so it does not cost that
+    /// loop registers.
+    #[inline(always)]
+    fn refresh<F: F8>(&mut self, raster: &TileRaster) {
+        let (w, h) = (self.rect.w.max(0) as usize, self.rect.h.max(0) as usize);
+        self.per_row = raster.size / LANES;
+        let n = (self.per_row * self.per_row).min(MAX_BLOCKS);
+        raster.block_max_depth::<F>(w, h, &mut self.blocks[..n]);
+        let (bw, bh) = (w.div_ceil(LANES), h.div_ceil(LANES));
+        let (mut far, mut near) = (f32::NEG_INFINITY, f32::INFINITY);
+        for row in self.blocks[..n].chunks_mut(self.per_row.max(1)).take(bh) {
+            for b in &mut row[..bw] {
+                if self.unorm {
+                    *b = b.ceil();
+                }
+                far = far.max(*b);
+                near = near.min(*b);
+            }
+        }
+        self.far = far;
+        self.near = near;
+    }
+}
+
 /// A tile's depth and visibility buffers, `size × size`, row-major, 8 pixels per SIMD group.
 #[derive(Clone, Debug)]
 pub struct TileRaster {
@@ -81,30 +205,34 @@ impl TileRaster {
         self.vis.fill(i32x8::splat(NO_TRIANGLE as i32));
     }
 
-    /// The farthest depth stored in the tile-local pixels `[0, w) × [0, h)`: no fragment at or
-    /// behind it can pass `LESS` anywhere in them.
-    ///
-    /// Out of line, in `wide`'s lanes: called a few times per tile, and inlined into the
-    /// rasterizer's loop it cost that loop registers. `fast_max` (`maxps`) is exact here:
-    /// stored depths are never NaN.
-    #[inline(never)]
-    pub fn max_depth(&self, w: usize, h: usize) -> f32 {
+    /// The farthest depth stored in each 8 × 8 block of the tile-local pixels `[0, w) × [0, h)`
+    /// (pixels off it are ignored), into `out` row by row, `size / 8` blocks a row: no fragment
+    /// at or behind a block's value can pass `LESS` in it. Stored depths are never NaN.
+    #[inline(always)]
+    pub(crate) fn block_max_depth<F: F8>(&self, w: usize, h: usize, out: &mut [f32]) {
         let (w, h) = (w.min(self.size), h.min(self.size));
         let gpr = self.size / LANES;
         let (full, rest) = (w / LANES, w % LANES);
-        let mut m = f32x8::splat(f32::NEG_INFINITY);
-        let mut tail = f32::NEG_INFINITY;
-        for row in self.depth.chunks_exact(gpr).take(h) {
-            for &g in &row[..full] {
-                m = m.fast_max(g);
-            }
-            if let Some(g) = row.get(full).filter(|_| rest > 0) {
-                for &d in &g.as_array_ref()[..rest] {
-                    tail = tail.max(d);
+        for by in 0..h.div_ceil(LANES) {
+            let rows = (h - by * LANES).min(LANES);
+            for bx in 0..w.div_ceil(LANES) {
+                let mut m = F::splat(f32::NEG_INFINITY);
+                for r in 0..rows {
+                    if let Some(d) = self.depth.get((by * LANES + r) * gpr + bx) {
+                        m = m.max(F::new(*d.as_array_ref()));
+                    }
+                }
+                // Lanes right of the target's edge hold stale depths: not part of the bound.
+                let lanes = if bx < full { LANES } else { rest };
+                let mut v = f32::NEG_INFINITY;
+                for &d in &m.to_array()[..lanes] {
+                    v = if d > v { d } else { v };
+                }
+                if let Some(o) = out.get_mut(by * gpr + bx) {
+                    *o = v;
                 }
             }
         }
-        m.as_array_ref().iter().fold(tail, |a, &b| a.max(b))
     }
 
     /// Depth of tile-local pixel `(x, y)`.
@@ -776,24 +904,75 @@ mod tests {
     }
 
     #[test]
-    fn max_depth_reads_only_the_tiles_pixels_on_the_target() {
+    fn block_bounds_read_only_the_tiles_pixels_on_the_target() {
+        let blocks = |r: &TileRaster, w: usize, h: usize| {
+            let mut out = [f32::NAN; 4];
+            r.block_max_depth::<f32x8>(w, h, &mut out);
+            out
+        };
         let mut r = TileRaster::new(16);
         r.clear_to(0.25);
         // Off the 13 × 9 rectangle: ignored, however far.
         r.set(13, 0, 0.9, 1);
         r.set(0, 9, 0.9, 1);
         r.set(15, 15, 0.9, 1);
-        assert_eq!(r.max_depth(13, 9), 0.25);
-        // In its last, partial group, and in a whole group.
+        assert_eq!(blocks(&r, 13, 9), [0.25; 4]);
+        // In the last, partial block of a row, and in a whole block.
         r.set(12, 8, 0.5, 1);
-        assert_eq!(r.max_depth(13, 9), 0.5);
         r.set(3, 2, 0.75, 1);
-        assert_eq!(r.max_depth(13, 9), 0.75);
-        assert_eq!(r.max_depth(16, 16), 0.9);
+        assert_eq!(blocks(&r, 13, 9), [0.75, 0.25, 0.25, 0.5]);
+        assert_eq!(blocks(&r, 16, 16), [0.75, 0.9, 0.9, 0.9]);
         // Reversed-Z stores negated depths.
         r.clear_to(-0.5);
-        r.set(7, 7, -0.25, 1);
-        assert_eq!(r.max_depth(16, 16), -0.25);
+        r.set(9, 7, -0.25, 1);
+        assert_eq!(blocks(&r, 16, 16), [-0.5, -0.25, -0.5, -0.5]);
+    }
+
+    #[test]
+    fn depth_bound_hides_only_what_is_behind_every_block_it_could_touch() {
+        let rect = TileRect {
+            x0: 32,
+            y0: 16,
+            w: 16,
+            h: 16,
+        };
+        let mut b = DepthBound::new(1.0, false, &rect);
+        let mut r = TileRaster::new(16);
+        // A cleared tile hides nothing in front of the far plane.
+        assert!(!b.hides(0.99) && !b.hides_box(0.99, [32, 16, 33, 17]));
+        r.clear_to(0.5);
+        r.set(15, 15, 0.75, 1); // the bottom right block reaches back to 0.75
+        for _ in 0..BOUND_FIRST {
+            b.advance::<f32x8>(1, &r);
+        }
+        assert!(b.hides(0.75) && !b.hides(0.7));
+        // Within the top left block: hidden from 0.5 on.
+        assert!(b.hides_box(0.5, [32, 16, 36, 20]) && !b.hides_box(0.49, [32, 16, 36, 20]));
+        // Touching the bottom right block: needs 0.75; partly off the tile counts the same.
+        assert!(!b.hides_box(0.6, [36, 20, 44, 30]) && b.hides_box(0.75, [40, 24, 60, 40]));
+        // Off the tile, or wider than 2 × 2 blocks: not hidden by blocks.
+        assert!(!b.hides_box(0.6, [0, 0, 8, 8]));
+        let wide_rect = TileRect {
+            x0: 0,
+            y0: 0,
+            w: 32,
+            h: 32,
+        };
+        let mut big = DepthBound::new(1.0, false, &wide_rect);
+        let mut r32 = TileRaster::new(32);
+        r32.clear_to(0.5);
+        r32.set(31, 31, 0.75, 1);
+        for _ in 0..BOUND_FIRST {
+            big.advance::<f32x8>(1, &r32);
+        }
+        assert!(!big.hides_box(0.6, [0, 0, 20, 4]) && big.hides_box(0.6, [0, 0, 15, 4]));
+        // Unorm depths: the bounds are whole numbers, rounded up.
+        let mut u = DepthBound::new(65535.0, true, &rect);
+        r.clear_to(100.25);
+        for _ in 0..BOUND_FIRST {
+            u.advance::<f32x8>(1, &r);
+        }
+        assert!(u.hides(101.0) && !u.hides(100.5));
     }
 
     #[test]
