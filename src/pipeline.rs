@@ -261,6 +261,8 @@ struct TileWorker {
     accum: TileColor,
     depth_sum: Vec<f32>,
     depth_n: Vec<f32>,
+    /// The tile's depth bounds (kept here, not set up per tile: its block array is 1 KB).
+    bound: DepthBound,
 }
 
 impl TileWorker {
@@ -286,6 +288,7 @@ impl TileWorker {
             accum: TileColor::default(),
             depth_sum: Vec::new(),
             depth_n: Vec::new(),
+            bound: DepthBound::default(),
         }
     }
 }
@@ -1172,7 +1175,7 @@ fn draw_tile<F: F8>(
                 tris: c.tris,
                 lanes: std::marker::PhantomData,
             };
-            draw_bins::<F>(&mut wk.raster, c, tile, &rect, &mut draw);
+            draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
             let mut target = target.filter(|_| !transparent);
             if let Some(rows) = target.as_deref_mut() {
                 if flat_direct(&c.params, c.lights, c.layout) {
@@ -1187,19 +1190,7 @@ fn draw_tile<F: F8>(
                 return true;
             }
         }
-        Shading::Forward => {
-            // Every binned light: the depth range is unknown until the tile is drawn.
-            wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
-            wk.color.clear();
-            let size = wk.raster.size();
-            let mut draw = DrawShaded {
-                c,
-                color: &mut wk.color,
-                lights: &wk.lights,
-                size,
-            };
-            draw_bins::<F>(&mut wk.raster, c, tile, &rect, &mut draw);
-        }
+        Shading::Forward => forward_tile(wk, c, tile, &rect),
     }
     if transparent {
         let t = Instant::now();
@@ -1216,14 +1207,32 @@ fn draw_tile<F: F8>(
 /// to `draw` with the tile's depth buffer, except the triangles that lie wholly behind the
 /// [`DepthBound`] (counted in the context's `depth_culled`).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn draw_bins<F: F8>(
     raster: &mut TileRaster,
+    bound: &mut DepthBound,
     c: &TileCtx<'_>,
     tile: usize,
     rect: &TileRect,
     draw: &mut impl DrawTri,
 ) {
-    let mut bound = DepthBound::new(c.far, c.tris.vp.depth.unorm_scale().is_some(), rect);
+    let entries: usize = c.tris.chunks.iter().map(|ch| ch.bin(tile).len()).sum();
+    if entries <= DepthBound::FIRST as usize {
+        // Too few entries for a refresh: no bound would hide anything.
+        for (ci, chunk) in c.tris.chunks.iter().enumerate() {
+            let bin = chunk.bin(tile);
+            for (k, &r) in bin.iter().enumerate() {
+                if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
+                    c.tris.prefetch(ci, ahead);
+                }
+                if let Some((t, id)) = c.tris.setup(ci, r) {
+                    draw.draw(raster, rect, &t, id);
+                }
+            }
+        }
+        return;
+    }
+    bound.reset(c.far, c.tris.vp.depth.unorm_scale().is_some(), rect);
     let mut culled = 0u64;
     for (ci, chunk) in c.tris.chunks.iter().enumerate() {
         let bin = chunk.bin(tile);
@@ -1237,13 +1246,13 @@ fn draw_bins<F: F8>(
                 if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
                     c.tris.prefetch(ci, ahead);
                 }
-                match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, &bound)) {
+                match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, bound)) {
                     Some((t, id)) => draw.draw(raster, rect, &t, id),
                     None => culled += 1,
                 }
                 k += 1;
             }
-            bound.advance::<F>(end - start, raster);
+            bound.advance(end - start, raster);
         }
     }
     if culled > 0 {
@@ -1251,6 +1260,25 @@ fn draw_bins<F: F8>(
             .depth_culled
             .fetch_add(culled, std::sync::atomic::Ordering::Relaxed);
     }
+}
+
+/// The forward path's opaque pass over a tile: every fragment that passes is shaded when it is
+/// drawn. Out of line and in `wide`'s lanes, like the per-fragment shading it runs: inlined into
+/// the dispatched tile kernels it made them longer, and the deferred path, which most frames
+/// take, slower.
+#[inline(never)]
+fn forward_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
+    // Every binned light: the depth range is unknown until the tile is drawn.
+    wk.lights.build(c.lights, tile, 0.0, f32::MAX, false);
+    wk.color.clear();
+    let size = wk.raster.size();
+    let mut draw = DrawShaded {
+        c,
+        color: &mut wk.color,
+        lights: &wk.lights,
+        size,
+    };
+    draw_bins::<wide::f32x8>(&mut wk.raster, &mut wk.bound, c, tile, rect, &mut draw);
 }
 
 /// What [`draw_bins`] does with each triangle it sets up. A trait with an

@@ -58,19 +58,48 @@ pub struct DepthBound {
     next: u32,
 }
 
-impl DepthBound {
-    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`.
-    pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
+impl Default for DepthBound {
+    fn default() -> DepthBound {
         DepthBound {
-            far: clear,
-            near: clear,
-            blocks: [clear; MAX_BLOCKS],
+            far: f32::INFINITY,
+            near: f32::INFINITY,
+            blocks: [f32::INFINITY; MAX_BLOCKS],
             per_row: 0,
-            rect: *rect,
-            unorm,
+            rect: TileRect {
+                x0: 0,
+                y0: 0,
+                w: 0,
+                h: 0,
+            },
+            unorm: false,
             seen: 0,
             next: BOUND_FIRST,
         }
+    }
+}
+
+impl DepthBound {
+    /// Bin entries before a tile's first refresh.
+    pub const FIRST: u32 = BOUND_FIRST;
+
+    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`.
+    pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
+        let mut b = DepthBound::default();
+        b.reset(clear, unorm, rect);
+        b
+    }
+
+    /// Starts over for a cleared tile, as [`DepthBound::new`]; the block array is not touched
+    /// until the first refresh writes it (until then `near` is the clear value, so no lookup
+    /// reads it).
+    #[inline(always)]
+    pub fn reset(&mut self, clear: f32, unorm: bool, rect: &TileRect) {
+        self.far = clear;
+        self.near = clear;
+        self.rect = *rect;
+        self.unorm = unorm;
+        self.seen = 0;
+        self.next = BOUND_FIRST;
     }
 
     /// Whether nothing at or behind `zmin` can pass anywhere in the tile.
@@ -120,22 +149,24 @@ impl DepthBound {
     /// Counts `n <= left()` more entries drawn into `raster`, refreshing the bounds from it
     /// when they reach the next refresh.
     #[inline(always)]
-    pub(crate) fn advance<F: F8>(&mut self, n: usize, raster: &TileRaster) {
+    pub fn advance(&mut self, n: usize, raster: &TileRaster) {
         self.seen += n as u32;
         if self.seen == self.next {
             self.next = self.next.saturating_mul(2);
-            self.refresh::<F>(raster);
+            self.refresh(raster);
         }
     }
 
-    /// Outside the loop over bin entries (see `pipeline::draw_bins`), so it does not cost that
-    /// loop registers.
-    #[inline(always)]
-    fn refresh<F: F8>(&mut self, raster: &TileRaster) {
+    /// Out of line, in `wide`'s lanes: a few calls per tile, and inlined into the tile kernels
+    /// it made them a third longer, which cost the small scenes time (cube +5 to 10%). It is
+    /// also called outside the loop over bin entries (see `pipeline::draw_bins`), so that loop
+    /// keeps its vector registers.
+    #[inline(never)]
+    fn refresh(&mut self, raster: &TileRaster) {
         let (w, h) = (self.rect.w.max(0) as usize, self.rect.h.max(0) as usize);
         self.per_row = raster.size / LANES;
         let n = (self.per_row * self.per_row).min(MAX_BLOCKS);
-        raster.block_max_depth::<F>(w, h, &mut self.blocks[..n]);
+        raster.block_max_depth::<f32x8>(w, h, &mut self.blocks[..n]);
         let (bw, bh) = (w.div_ceil(LANES), h.div_ceil(LANES));
         let (mut far, mut near) = (f32::NEG_INFINITY, f32::INFINITY);
         for row in self.blocks[..n].chunks_mut(self.per_row.max(1)).take(bh) {
@@ -943,7 +974,7 @@ mod tests {
         r.clear_to(0.5);
         r.set(15, 15, 0.75, 1); // the bottom right block reaches back to 0.75
         for _ in 0..BOUND_FIRST {
-            b.advance::<f32x8>(1, &r);
+            b.advance(1, &r);
         }
         assert!(b.hides(0.75) && !b.hides(0.7));
         // Within the top left block: hidden from 0.5 on.
@@ -963,14 +994,14 @@ mod tests {
         r32.clear_to(0.5);
         r32.set(31, 31, 0.75, 1);
         for _ in 0..BOUND_FIRST {
-            big.advance::<f32x8>(1, &r32);
+            big.advance(1, &r32);
         }
         assert!(!big.hides_box(0.6, [0, 0, 20, 4]) && big.hides_box(0.6, [0, 0, 15, 4]));
         // Unorm depths: the bounds are whole numbers, rounded up.
         let mut u = DepthBound::new(65535.0, true, &rect);
         r.clear_to(100.25);
         for _ in 0..BOUND_FIRST {
-            u.advance::<f32x8>(1, &r);
+            u.advance(1, &r);
         }
         assert!(u.hides(101.0) && !u.hides(100.5));
     }
