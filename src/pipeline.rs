@@ -1252,7 +1252,7 @@ fn draw_bins<F: F8>(
                 }
                 k += 1;
             }
-            bound.advance(end - start, raster);
+            bound.advance::<F>(end - start, raster);
         }
     }
     if culled > 0 {

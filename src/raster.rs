@@ -115,29 +115,31 @@ impl DepthBound {
         if zmin < self.near {
             return false;
         }
-        let r = &self.rect;
-        let x0 = (bbox[0] - r.x0).max(0);
-        let y0 = (bbox[1] - r.y0).max(0);
-        let x1 = (bbox[2] - r.x0).min(r.w - 1);
-        let y1 = (bbox[3] - r.y0).min(r.h - 1);
-        if x0 > x1 || y0 > y1 {
-            return false;
-        }
-        let (bx0, by0, bx1, by1) = (x0 >> 3, y0 >> 3, x1 >> 3, y1 >> 3);
-        if bx1 - bx0 > 1 || by1 - by0 > 1 {
-            return false;
-        }
         let at = |bx: i32, by: i32| {
             self.blocks
                 .get(by as usize * self.per_row + bx as usize)
                 .copied()
                 .unwrap_or(f32::INFINITY)
         };
-        let m = at(bx0, by0)
-            .max(at(bx1, by0))
-            .max(at(bx0, by1))
-            .max(at(bx1, by1));
-        zmin >= m
+        let r = &self.rect;
+        let x0 = (bbox[0] - r.x0).max(0);
+        let y0 = (bbox[1] - r.y0).max(0);
+        let (bx0, by0) = (x0 >> 3, y0 >> 3);
+        // The box's first block alone decides most lookups (a visible triangle is in front of
+        // it): the rest of the box only when it hides.
+        if zmin < at(bx0, by0) {
+            return false;
+        }
+        let x1 = (bbox[2] - r.x0).min(r.w - 1);
+        let y1 = (bbox[3] - r.y0).min(r.h - 1);
+        if x0 > x1 || y0 > y1 {
+            return false;
+        }
+        let (bx1, by1) = (x1 >> 3, y1 >> 3);
+        if bx1 - bx0 > 1 || by1 - by0 > 1 {
+            return false;
+        }
+        zmin >= at(bx1, by0).max(at(bx0, by1)).max(at(bx1, by1))
     }
 
     /// Bin entries until the next refresh (at least 1).
@@ -149,24 +151,22 @@ impl DepthBound {
     /// Counts `n <= left()` more entries drawn into `raster`, refreshing the bounds from it
     /// when they reach the next refresh.
     #[inline(always)]
-    pub fn advance(&mut self, n: usize, raster: &TileRaster) {
+    pub(crate) fn advance<F: F8>(&mut self, n: usize, raster: &TileRaster) {
         self.seen += n as u32;
         if self.seen == self.next {
             self.next = self.next.saturating_mul(2);
-            self.refresh(raster);
+            self.refresh::<F>(raster);
         }
     }
 
-    /// Out of line, in `wide`'s lanes: a few calls per tile, and inlined into the tile kernels
-    /// it made them a third longer, which cost the small scenes time (cube +5 to 10%). It is
-    /// also called outside the loop over bin entries (see `pipeline::draw_bins`), so that loop
+    /// Called outside the loop over bin entries (see `pipeline::draw_bins`), so that loop
     /// keeps its vector registers.
-    #[inline(never)]
-    fn refresh(&mut self, raster: &TileRaster) {
+    #[inline(always)]
+    fn refresh<F: F8>(&mut self, raster: &TileRaster) {
         let (w, h) = (self.rect.w.max(0) as usize, self.rect.h.max(0) as usize);
         self.per_row = raster.size / LANES;
         let n = (self.per_row * self.per_row).min(MAX_BLOCKS);
-        raster.block_max_depth::<f32x8>(w, h, &mut self.blocks[..n]);
+        raster.block_max_depth::<F>(w, h, &mut self.blocks[..n]);
         let (bw, bh) = (w.div_ceil(LANES), h.div_ceil(LANES));
         let (mut far, mut near) = (f32::NEG_INFINITY, f32::INFINITY);
         for row in self.blocks[..n].chunks_mut(self.per_row.max(1)).take(bh) {
@@ -974,7 +974,7 @@ mod tests {
         r.clear_to(0.5);
         r.set(15, 15, 0.75, 1); // the bottom right block reaches back to 0.75
         for _ in 0..BOUND_FIRST {
-            b.advance(1, &r);
+            b.advance::<f32x8>(1, &r);
         }
         assert!(b.hides(0.75) && !b.hides(0.7));
         // Within the top left block: hidden from 0.5 on.
@@ -994,14 +994,14 @@ mod tests {
         r32.clear_to(0.5);
         r32.set(31, 31, 0.75, 1);
         for _ in 0..BOUND_FIRST {
-            big.advance(1, &r32);
+            big.advance::<f32x8>(1, &r32);
         }
         assert!(!big.hides_box(0.6, [0, 0, 20, 4]) && big.hides_box(0.6, [0, 0, 15, 4]));
         // Unorm depths: the bounds are whole numbers, rounded up.
         let mut u = DepthBound::new(65535.0, true, &rect);
         r.clear_to(100.25);
         for _ in 0..BOUND_FIRST {
-            u.advance(1, &r);
+            u.advance::<f32x8>(1, &r);
         }
         assert!(u.hides(101.0) && !u.hides(100.5));
     }
