@@ -326,23 +326,35 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
     let mut b = Bytes::new(data);
     let w = 1 + (b.u8() as u32 % 64);
     let h = 1 + (b.u8() as u32 % 64);
-    let mut sb = SceneBuilder::new();
     let ntri = 1 + b.u8() as usize % 8;
-    let m1 = sb.material(crate::Material::default());
-    let m2 = sb.material(crate::Material {
-        specular: Vec3::splat(0.5),
-        shininess: b.f32().abs().min(1e4),
-        ..crate::Material::default()
-    });
-    for t in 0..ntri {
-        let mut ids = [0u32; 3];
-        for id in ids.iter_mut() {
-            let p = Vec3::new(b.f32(), b.f32(), b.f32());
-            let n = (b.u8() % 2 == 0).then(|| Vec3::new(b.f32(), b.f32(), b.f32()));
-            *id = sb.vertex(p, n, None);
-        }
-        sb.triangle(ids, if t % 2 == 0 { m1 } else { m2 });
+    let shininess = b.f32().abs().min(1e4);
+    let mut corners = Vec::new();
+    for _ in 0..ntri * 3 {
+        let p = Vec3::new(b.f32(), b.f32(), b.f32());
+        let n = (b.u8() % 2 == 0).then(|| Vec3::new(b.f32(), b.f32(), b.f32()));
+        corners.push((p, n));
     }
+    // The triangles `copies` times over, in order: a copy lies exactly on its original, so it
+    // never passes `LESS` and the image is that of one copy.
+    let build = |copies: usize, lights: Lights| {
+        let mut sb = SceneBuilder::new();
+        let m1 = sb.material(crate::Material::default());
+        let m2 = sb.material(crate::Material {
+            specular: Vec3::splat(0.5),
+            shininess,
+            ..crate::Material::default()
+        });
+        let ids: Vec<u32> = corners
+            .iter()
+            .map(|&(p, n)| sb.vertex(p, n, None))
+            .collect();
+        for _ in 0..copies {
+            for (t, c) in ids.chunks_exact(3).enumerate() {
+                sb.triangle([c[0], c[1], c[2]], if t % 2 == 0 { m1 } else { m2 });
+            }
+        }
+        sb.build(lights)
+    };
     let mut lights = Lights::scene_spec();
     for _ in 0..b.u8() % 4 {
         lights.points.push(PointLight {
@@ -352,7 +364,7 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
             radius: b.f32(),
         });
     }
-    let scene = sb.build(lights).map_err(|e| format!("builder: {e}"))?;
+    let scene = build(1, lights.clone()).map_err(|e| format!("builder: {e}"))?;
     let camera = Camera {
         eye: Vec3::new(b.f32(), b.f32(), b.f32()),
         target: Vec3::new(b.f32(), b.f32(), b.f32()),
@@ -382,6 +394,16 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
             Err(e) => return Err(format!("threads {th} tile {tile} {simd:?}: {e}")),
         }
     }
+    // Enough bin entries per 8 px tile for the depth bounds to refresh and cull the copies.
+    if let Ok(copies) = build(9, lights) {
+        let mut fb = Framebuffer::new(w, h, true).map_err(|e| e.to_string())?;
+        renderer(1, 8, Simd::Auto)
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .render(&copies, &camera, &mut fb)
+            .map_err(|e| format!("copies: {e}"))?;
+        out.push(fb);
+    }
     for fb in &out[1..] {
         if fb.color != out[0].color
             || fb
@@ -393,7 +415,11 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
                     .as_ref()
                     .map(|d| d.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
         {
-            return Err("output differs between thread counts / tile sizes / SIMD levels".into());
+            return Err(
+                "output differs between thread counts / tile sizes / SIMD levels, or with \
+                 the triangles drawn 9 times over"
+                    .into(),
+            );
         }
     }
     if let Some(d) = &out[0].depth {
