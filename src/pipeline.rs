@@ -1238,8 +1238,8 @@ fn draw_bins<F: F8>(
         let bin = chunk.bin(tile);
         let mut k = 0;
         while k < bin.len() {
-            // Up to the next refresh, a loop without calls: the refresh (out of line) inside
-            // it cost the loop its vector registers (+3% instructions on grid_100k).
+            // Up to the next refresh, a loop without the refresh in it: as an out-of-line call
+            // there it cost the loop its vector registers (+3% instructions on grid_100k).
             let start = k;
             let end = bin.len().min(k + bound.left());
             while k < end {
@@ -1263,9 +1263,9 @@ fn draw_bins<F: F8>(
 }
 
 /// The forward path's opaque pass over a tile: every fragment that passes is shaded when it is
-/// drawn. Out of line and in `wide`'s lanes, like the per-fragment shading it runs: inlined into
-/// the dispatched tile kernels it made them longer, and the deferred path, which most frames
-/// take, slower.
+/// drawn. Out of line and in `wide`'s lanes, like the per-fragment shading (`draw_each`,
+/// `shade_fragment`) it mostly runs: inlined beside the deferred path it made each dispatched
+/// tile kernel a quarter longer (17.6k lines of disassembly, 13.5k without it).
 #[inline(never)]
 fn forward_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
     // Every binned light: the depth range is unknown until the tile is drawn.
