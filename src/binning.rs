@@ -8,7 +8,7 @@
 //! contiguous slice. All buffers are kept across frames.
 
 use crate::limits::CHUNK_LOCAL_BITS;
-use crate::raster::DepthBound;
+use crate::raster::{NothingHidden, Occlusion};
 use crate::scene::Scene;
 use crate::setup::{
     attr_from_corners, classify_binned, raster_setup, SetupVertex, TriAttr, TriSetup,
@@ -356,25 +356,17 @@ impl<'a> FrameTris<'a> {
     /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.
     #[inline(always)]
     pub fn setup(&self, chunk: usize, r: TriRef) -> Option<(TriSetup, u32)> {
-        if r & STORED != 0 {
-            let local = r & !STORED;
-            let t = *self.chunks.get(chunk)?.tris.get(local as usize)?;
-            Some((self.shift_setup(t), stored_id(chunk, local)))
-        } else {
-            let sv = self.corners(self.scene.triangles.get(r as usize)?)?;
-            let c = classify_binned(sv, &self.vp);
-            Some((self.shift_setup(raster_setup(&c, &self.vp, 0)), r))
-        }
+        self.setup_before(chunk, r, &NothingHidden)
     }
 
     /// [`FrameTris::setup`], or `None` without setting it up when `bound` shows that the
     /// triangle lies wholly behind what the tile holds where it could draw.
     #[inline(always)]
-    pub fn setup_before(
+    pub(crate) fn setup_before(
         &self,
         chunk: usize,
         r: TriRef,
-        bound: &DepthBound,
+        bound: &impl Occlusion,
     ) -> Option<(TriSetup, u32)> {
         if r & STORED != 0 {
             let local = r & !STORED;

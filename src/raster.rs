@@ -58,6 +58,41 @@ pub struct DepthBound {
     next: u32,
 }
 
+/// What a tile knows of its hidden surfaces, for `FrameTris::setup_before`: whether a
+/// triangle whose nearest corner is at `zmin` lies wholly behind what the tile holds,
+/// everywhere or in a pixel box.
+pub(crate) trait Occlusion {
+    /// Hidden everywhere in the tile.
+    fn hides(&self, zmin: f32) -> bool;
+    /// Hidden in the inclusive pixel box `bbox` (target pixels).
+    fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool;
+}
+
+/// Knows nothing: every triangle is drawn (bin entries set up without a bound).
+pub(crate) struct NothingHidden;
+
+impl Occlusion for NothingHidden {
+    #[inline(always)]
+    fn hides(&self, _: f32) -> bool {
+        false
+    }
+    #[inline(always)]
+    fn hides_box(&self, _: f32, _: [i32; 4]) -> bool {
+        false
+    }
+}
+
+impl Occlusion for DepthBound {
+    #[inline(always)]
+    fn hides(&self, zmin: f32) -> bool {
+        DepthBound::hides(self, zmin)
+    }
+    #[inline(always)]
+    fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool {
+        DepthBound::hides_box(self, zmin, bbox)
+    }
+}
+
 impl Default for DepthBound {
     fn default() -> DepthBound {
         DepthBound {
