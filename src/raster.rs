@@ -28,8 +28,6 @@ pub const NO_TRIANGLE: u32 = u32::MAX;
 const COLUMNS: i32 = 4;
 const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 
-/// Bin entries before a tile's first [`DepthBound`] refresh.
-const BOUND_FIRST: u32 = 64;
 /// Blocks of the largest tile, 128 px (8 × 8 pixels each).
 const MAX_BLOCKS: usize = (crate::limits::MAX_TILE_SIZE as usize / LANES).pow(2);
 
@@ -83,70 +81,16 @@ impl Occlusion for NothingHidden {
 }
 
 impl Occlusion for DepthBound {
-    #[inline(always)]
-    fn hides(&self, zmin: f32) -> bool {
-        DepthBound::hides(self, zmin)
-    }
-    #[inline(always)]
-    fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool {
-        DepthBound::hides_box(self, zmin, bbox)
-    }
-}
-
-impl Default for DepthBound {
-    fn default() -> DepthBound {
-        DepthBound {
-            far: f32::INFINITY,
-            near: f32::INFINITY,
-            blocks: [f32::INFINITY; MAX_BLOCKS],
-            per_row: 0,
-            rect: TileRect {
-                x0: 0,
-                y0: 0,
-                w: 0,
-                h: 0,
-            },
-            unorm: false,
-            seen: 0,
-            next: BOUND_FIRST,
-        }
-    }
-}
-
-impl DepthBound {
-    /// Bin entries before a tile's first refresh.
-    pub const FIRST: u32 = BOUND_FIRST;
-
-    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`.
-    pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
-        let mut b = DepthBound::default();
-        b.reset(clear, unorm, rect);
-        b
-    }
-
-    /// Starts over for a cleared tile, as [`DepthBound::new`]; the block array is not touched
-    /// until the first refresh writes it (until then `near` is the clear value, so no lookup
-    /// reads it).
-    #[inline(always)]
-    pub fn reset(&mut self, clear: f32, unorm: bool, rect: &TileRect) {
-        self.far = clear;
-        self.near = clear;
-        self.rect = *rect;
-        self.unorm = unorm;
-        self.seen = 0;
-        self.next = BOUND_FIRST;
-    }
-
     /// Whether nothing at or behind `zmin` can pass anywhere in the tile.
     #[inline(always)]
-    pub fn hides(&self, zmin: f32) -> bool {
+    fn hides(&self, zmin: f32) -> bool {
         zmin >= self.far
     }
 
     /// Whether nothing at or behind `zmin` can pass in the pixel box `bbox` (inclusive, target
     /// pixels). Only boxes within 2 × 2 blocks are looked up; larger ones are not hidden.
     #[inline(always)]
-    pub fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool {
+    fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool {
         if zmin < self.near {
             return false;
         }
@@ -175,6 +119,51 @@ impl DepthBound {
             return false;
         }
         zmin >= at(bx1, by0).max(at(bx0, by1)).max(at(bx1, by1))
+    }
+}
+
+impl Default for DepthBound {
+    fn default() -> DepthBound {
+        DepthBound {
+            far: f32::INFINITY,
+            near: f32::INFINITY,
+            blocks: [f32::INFINITY; MAX_BLOCKS],
+            per_row: 0,
+            rect: TileRect {
+                x0: 0,
+                y0: 0,
+                w: 0,
+                h: 0,
+            },
+            unorm: false,
+            seen: 0,
+            next: DepthBound::FIRST,
+        }
+    }
+}
+
+impl DepthBound {
+    /// Bin entries before a tile's first refresh.
+    pub const FIRST: u32 = 64;
+
+    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`.
+    pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
+        let mut b = DepthBound::default();
+        b.reset(clear, unorm, rect);
+        b
+    }
+
+    /// Starts over for a cleared tile, as [`DepthBound::new`]; the block array is not touched
+    /// until the first refresh writes it (until then `near` is the clear value, so no lookup
+    /// reads it).
+    #[inline(always)]
+    pub fn reset(&mut self, clear: f32, unorm: bool, rect: &TileRect) {
+        self.far = clear;
+        self.near = clear;
+        self.rect = *rect;
+        self.unorm = unorm;
+        self.seen = 0;
+        self.next = DepthBound::FIRST;
     }
 
     /// Bin entries until the next refresh (at least 1).
@@ -1008,7 +997,7 @@ mod tests {
         assert!(!b.hides(0.99) && !b.hides_box(0.99, [32, 16, 33, 17]));
         r.clear_to(0.5);
         r.set(15, 15, 0.75, 1); // the bottom right block reaches back to 0.75
-        for _ in 0..BOUND_FIRST {
+        for _ in 0..DepthBound::FIRST {
             b.advance::<f32x8>(1, &r);
         }
         assert!(b.hides(0.75) && !b.hides(0.7));
@@ -1028,14 +1017,14 @@ mod tests {
         let mut r32 = TileRaster::new(32);
         r32.clear_to(0.5);
         r32.set(31, 31, 0.75, 1);
-        for _ in 0..BOUND_FIRST {
+        for _ in 0..DepthBound::FIRST {
             big.advance::<f32x8>(1, &r32);
         }
         assert!(!big.hides_box(0.6, [0, 0, 20, 4]) && big.hides_box(0.6, [0, 0, 15, 4]));
         // Unorm depths: the bounds are whole numbers, rounded up.
         let mut u = DepthBound::new(65535.0, true, &rect);
         r.clear_to(100.25);
-        for _ in 0..BOUND_FIRST {
+        for _ in 0..DepthBound::FIRST {
             u.advance::<f32x8>(1, &r);
         }
         assert!(u.hides(101.0) && !u.hides(100.5));
