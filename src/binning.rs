@@ -104,6 +104,11 @@ pub struct FrontStats {
     pub backface: u64,
     /// No pixel centre inside the bounding box.
     pub no_samples: u64,
+    /// A box of at most 2 × 2 pixels whose centres the edges all miss (a triangle finer than
+    /// the pixel grid): dropped, not binned. Counted only where the frame drops them (pixel
+    /// centre sampling, not [`Renderer::partial_mask`](crate::Renderer::partial_mask), which
+    /// looks at edges near samples).
+    pub uncovered: u64,
     /// Set-up triangles produced (clipping may make several of one input).
     pub setup: u64,
     /// Bin entries (triangle × tile).
@@ -120,6 +125,7 @@ impl std::ops::AddAssign for FrontStats {
         self.degenerate += o.degenerate;
         self.backface += o.backface;
         self.no_samples += o.no_samples;
+        self.uncovered += o.uncovered;
         self.setup += o.setup;
         self.bin_entries += o.bin_entries;
     }

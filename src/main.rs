@@ -566,7 +566,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         "tegula"
     };
     println!(
-        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"transparent_cpu_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"depth_culled\":{},\"clipped\":{},\"no_samples\":{},\"gbuffer_bytes_per_px\":{},\"simd\":\"{}\",\"peak_rss_mb\":{:.1}}}",
+        "{{\"renderer\":\"{renderer}\",\"tris\":{tris},\"width\":{},\"height\":{},\"frames\":{},\"median_ms\":{med:.4},\"min_ms\":{min:.4},\"mtris_per_s\":{:.4},\"threads\":{},\"tile\":{},\"vertex_ms\":{:.4},\"front_ms\":{:.4},\"light_ms\":{:.4},\"tile_ms\":{:.4},\"transparent_cpu_ms\":{:.4},\"setup_tris\":{},\"bin_entries\":{},\"depth_culled\":{},\"clipped\":{},\"no_samples\":{},\"uncovered\":{},\"gbuffer_bytes_per_px\":{},\"simd\":\"{}\",\"peak_rss_mb\":{:.1}}}",
         fb.width,
         fb.height,
         a.frames,
@@ -583,6 +583,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         stats.last().map_or(0, |s| s.depth_culled),
         stats.last().map_or(0, |s| s.front.clipped),
         stats.last().map_or(0, |s| s.front.no_samples),
+        stats.last().map_or(0, |s| s.front.uncovered),
         stats.last().map_or(0, |s| s.gbuffer_bytes_per_pixel),
         a.common.simd.level().name(),
         peak_rss_mb(),

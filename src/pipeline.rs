@@ -19,8 +19,8 @@ use crate::raster::{count_coverage, mark_partial, AlphaTest, DepthBound, TileRas
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
-    classify, raster_setup, setup_triangle, Rejected, SetupVertex, TriSetup, FLAG_ALPHA_TEST,
-    FLAG_TRANSPARENT,
+    classify, covers_a_centre, raster_setup, setup_triangle, Rejected, SetupVertex, TriSetup,
+    FLAG_ALPHA_TEST, FLAG_TRANSPARENT,
 };
 use crate::shade::{
     flat_direct, flat_tile_to_target, shade_sample, shade_tile, shade_tile_to_target,
@@ -437,7 +437,7 @@ impl Renderer {
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
-            let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h)?;
+            let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true)?;
             stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
             let t2 = Instant::now();
             self.lights.prepare(scene, camera, &grid, opts.cull_lights);
@@ -627,7 +627,7 @@ impl Renderer {
     ) -> Result<Vec<u32>> {
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
-            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height)?;
+            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, true)?;
             let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<u32>> = (0..grid.count())
@@ -665,7 +665,8 @@ impl Renderer {
     ) -> Result<Vec<bool>> {
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
-            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height)?;
+            // Every triangle: one that covers no pixel centre still has edges near some.
+            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, false)?;
             let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<bool>> = (0..grid.count())
@@ -706,13 +707,15 @@ impl Renderer {
         }
     }
 
-    /// Vertex phase and front end (clip, set-up, binning) into `self.chunks`.
+    /// Vertex phase and front end (clip, set-up, binning) into `self.chunks`; `drop_uncovered`
+    /// drops the tiny triangles that cover no sample (see [`FrontParams`]).
     fn front(
         &mut self,
         scene: &Scene,
         camera: &Camera,
         w: u32,
         h: u32,
+        drop_uncovered: bool,
     ) -> Result<(TileGrid, Viewport, usize, FrameStats)> {
         crate::target::validate_size(w, h)?;
         camera.validate()?;
@@ -762,6 +765,7 @@ impl Renderer {
             mat_flags: &mat_flags,
             eye: camera.eye,
             eye_rel_clip: m,
+            drop_uncovered: drop_uncovered && vp.sample_margin == 0,
             level: self.opts.simd.level(),
         };
         self.chunks[..n_chunks]
@@ -877,6 +881,9 @@ struct FrontParams<'a> {
     mat_flags: &'a [u32],
     eye: glam::Vec3,
     eye_rel_clip: glam::Mat4,
+    /// Drop opaque triangles of at most 2 × 2 pixels that cover no pixel centre
+    /// ([`covers_a_centre`]); only where every sample lies on a pixel centre.
+    drop_uncovered: bool,
     /// The build of the front end to run (what the CPU has and the options allow).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     level: Level,
@@ -995,6 +1002,7 @@ fn front_end_impl(
                 continue;
             }
             match classify(sv, vp, cull_back) {
+                Ok(c) if fp.drop_uncovered && !covers_a_centre(&c, vp) => st.uncovered += 1,
                 Ok(c) => {
                     st.setup += 1;
                     let one_tile = grid.tile_of(c.bbox[0]) == grid.tile_of(c.bbox[2])

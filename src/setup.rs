@@ -379,10 +379,7 @@ pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
     let oy = (half - vp.cy * one) as i64;
     for k in 0..3 {
         let (a, b) = (verts[k], verts[(k + 1) % 3]);
-        let dx = b.x as i64 - a.x as i64;
-        let dy = b.y as i64 - a.y as i64;
-        let top_left = (dy == 0 && dx > 0) || dy < 0;
-        let bias = if top_left { 0 } else { -1 };
+        let (dx, dy, bias) = edge(&a, &b);
         let kconst = dx * (oy - a.y as i64) - dy * (ox - a.x as i64) + bias;
         t.a[k] = -dy as i32;
         t.b[k] = dx as i32;
@@ -398,6 +395,54 @@ pub fn raster_setup(c: &Classified, vp: &Viewport, flags: u32) -> TriSetup {
     t.zmin = v0.s.z.min(v1.s.z).min(v2.s.z);
     t.zmax = v0.s.z.max(v1.s.z).max(v2.s.z);
     t
+}
+
+/// Edge `a → b` of a positively oriented triangle: `(Δx, Δy, bias)`, the bias being the fill
+/// rule's (0 on a top or left edge, −1 elsewhere, so a sample exactly on any other edge is out).
+#[inline(always)]
+fn edge(a: &ScreenVertex, b: &ScreenVertex) -> (i64, i64, i64) {
+    let dx = b.x as i64 - a.x as i64;
+    let dy = b.y as i64 - a.y as i64;
+    let top_left = (dy == 0 && dx > 0) || dy < 0;
+    (dx, dy, if top_left { 0 } else { -1 })
+}
+
+/// Whether a triangle whose pixel box spans at most 2 × 2 pixels covers any of their centres:
+/// what [`raster_setup`]'s edges and [`TriSetup::edge_at`] decide there, without the rest of
+/// the set-up. Most triangles of a mesh much finer than the pixel grid cover none, and the front
+/// end drops them instead of binning them.
+///
+/// `edge_at(k, px, py) = (k0 >> bits) + a·px + b·py` is `floor(E / one)` of the exact edge
+/// value `E = Δx·(sy − y_a) − Δy·(sx − x_a) + bias` at the centre's sub-pixel position
+/// `(sx, sy)`, and a floor is `>= 0` exactly when `E` is; so this tests `E` directly.
+///
+/// Only for pixel-centre sampling (no multisampling) and a classified triangle's box; a larger
+/// box answers `true` (not looked at).
+#[inline(always)]
+pub fn covers_a_centre(c: &Classified, vp: &Viewport) -> bool {
+    let [x0, y0, x1, y1] = c.bbox;
+    if x1 - x0 > 1 || y1 - y0 > 1 {
+        return true;
+    }
+    let (one, half) = (vp.one as i64, (vp.one / 2) as i64);
+    let sx = (x0 - vp.cx) as i64 * one + half;
+    let sy = (y0 - vp.cy) as i64 * one + half;
+    let verts = [c.v[0].s, c.v[1].s, c.v[2].s];
+    // Per sample (x0, y0), (x1, y0), (x0, y1), (x1, y1): whether every edge is >= 0 there. A
+    // box one pixel wide or high tests its pixels twice.
+    let (wide, high) = ((x1 > x0) as i64, (y1 > y0) as i64);
+    let mut inside = [true; 4];
+    for k in 0..3 {
+        let (a, b) = (&verts[k], &verts[(k + 1) % 3]);
+        let (dx, dy, bias) = edge(a, b);
+        let e = dx * (sy - a.y as i64) - dy * (sx - a.x as i64) + bias;
+        let (ex, ey) = (-dy * one * wide, dx * one * high);
+        inside[0] &= e >= 0;
+        inside[1] &= e + ex >= 0;
+        inside[2] &= e + ey >= 0;
+        inside[3] &= e + ex + ey >= 0;
+    }
+    inside.iter().any(|&i| i)
 }
 
 /// The g-buffer's part of set-up: perspective planes of the source corners' weights.
@@ -560,6 +605,54 @@ mod tests {
             setup_triangle(tiny, &vp, false, 0, 0),
             Err(Rejected::NoSamples)
         );
+    }
+
+    #[test]
+    fn tiny_triangles_cover_a_centre_exactly_when_the_rasterizer_says_so() {
+        // Corners on a grid of 1/4 pixel around a small target, so that many edges and corners
+        // fall on pixel centres (the fill rule decides) and many boxes are clipped by the
+        // target's edges; both orientations, and the coarsest sub-pixel grid.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |n: i32| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % n as u64) as i32
+        };
+        for bits in [8, 4] {
+            let vp = Viewport::with_subpixel_bits(6, 5, bits);
+            let one = vp.one;
+            let (mut hit, mut miss) = (0, 0);
+            for _ in 0..20_000 {
+                let (bx, by) = (next(9) - 2, next(8) - 2);
+                let v = [0, 1, 2].map(|i| {
+                    let s = ScreenVertex {
+                        x: (bx - vp.cx) * one + next(13) * one / 4,
+                        y: (by - vp.cy) * one + next(13) * one / 4,
+                        z: 0.5,
+                        inv_w: 1.0,
+                    };
+                    SetupVertex::original(s, i)
+                });
+                let Ok(c) = classify(v, &vp, false) else {
+                    continue;
+                };
+                let [x0, y0, x1, y1] = c.bbox;
+                if x1 - x0 > 1 || y1 - y0 > 1 {
+                    assert!(covers_a_centre(&c, &vp), "a larger box is not looked at");
+                    continue;
+                }
+                let t = raster_setup(&c, &vp, 0);
+                let want = (y0..=y1).any(|y| (x0..=x1).any(|x| t.covers(x, y)));
+                assert_eq!(covers_a_centre(&c, &vp), want, "{v:?} bits {bits}");
+                if want {
+                    hit += 1;
+                } else {
+                    miss += 1;
+                }
+            }
+            assert!(hit > 1000 && miss > 1000, "{hit} covering, {miss} not");
+        }
     }
 
     #[test]

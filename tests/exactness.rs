@@ -226,6 +226,52 @@ fn moving_by_one_subpixel_changes_coverage_as_the_rules_say() {
     }
 }
 
+/// A mesh finer than the pixel grid (cells of 0.37 px, corners jittered on the 1/256 grid):
+/// most of its triangles cover no pixel centre, a tenth of them with a non-empty pixel box, and
+/// the front end drops those too; but every centre
+/// the exact oracle puts in a triangle is still covered, by that one.
+#[test]
+fn sub_pixel_meshes_lose_no_sample_when_uncovered_triangles_are_dropped() {
+    let (w, h) = (32, 24);
+    let mut seed = tegula::demo::Lcg::new(7u64);
+    let mut rnd = || seed.next_f32() as f64;
+    let (n, cell) = (40, 0.37);
+    let snap = |v: f64| (v * 256.0).round() / 256.0;
+    let corners: Vec<Vec<(f64, f64)>> = (0..=n)
+        .map(|j| {
+            (0..=n)
+                .map(|i| {
+                    let jitter = |k: i32| if k == 0 || k == n { 0.0 } else { 0.1 };
+                    let x = 6.3 + i as f64 * cell + (rnd() - 0.5) * 2.0 * jitter(i);
+                    let y = 4.1 + j as f64 * cell + (rnd() - 0.5) * 2.0 * jitter(j);
+                    (snap(x), snap(y))
+                })
+                .collect()
+        })
+        .collect();
+    let mut tris = Vec::new();
+    for j in 0..n as usize {
+        for i in 0..n as usize {
+            let (a, b) = (corners[j][i], corners[j][i + 1]);
+            let (c, d) = (corners[j + 1][i + 1], corners[j + 1][i]);
+            tris.push([a, b, c]);
+            tris.push([a, c, d]);
+        }
+    }
+    assert_rules(&tris, w, h, "sub-pixel mesh");
+    let mut r = renderer(Encoding::Linear);
+    let mut fb = Framebuffer::new(w, h, false).unwrap();
+    let st = r
+        .render(&flat(&tris, w, h), &grid_camera(h), &mut fb)
+        .unwrap();
+    assert!(
+        st.front.uncovered > tris.len() as u64 / 20,
+        "{} of {} dropped",
+        st.front.uncovered,
+        tris.len()
+    );
+}
+
 /// dEQP fill_rules style: rotated quads split in two (both diagonals), corners pushed along
 /// their view rays by random depths ("projected": w from 0.1 to 4), counted additively.
 #[test]
