@@ -397,17 +397,17 @@ impl Default for Scene {
     }
 }
 
-/// Flat normals `normalize(cross(b - a, c - a))` per triangle; zero for degenerate ones.
+/// Flat normals `normalize(cross(b - a, c - a))` per triangle; zero for degenerate ones and for
+/// ones with an index out of range (which [`Scene::validate`] rejects, and the renderer drops).
 pub fn face_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
     triangles
         .iter()
         .map(|t| {
-            let (a, b, c) = (
-                positions[t[0] as usize],
-                positions[t[1] as usize],
-                positions[t[2] as usize],
-            );
-            (b - a).cross(c - a).normalize_or_zero()
+            let p = |k: usize| positions.get(t[k] as usize).copied();
+            match (p(0), p(1), p(2)) {
+                (Some(a), Some(b), Some(c)) => (b - a).cross(c - a).normalize_or_zero(),
+                _ => Vec3::ZERO,
+            }
         })
         .collect()
 }

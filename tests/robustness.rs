@@ -112,6 +112,11 @@ fn inconsistent_scenes_are_errors_not_panics() {
     }
     let st = r.render(&s, &cam(), &mut fb).unwrap();
     assert_eq!(st.front.invalid, 1);
+    // Building such a scene is an error (its face normals once indexed past the positions).
+    assert!(
+        tegula::Scene::from_triangles(vec![Vec3::ZERO; 3], vec![[0, 1, 7]]).is_err(),
+        "index past the vertices"
+    );
 }
 
 #[test]
