@@ -19,8 +19,8 @@ use crate::raster::{count_coverage, mark_partial, AlphaTest, DepthBound, TileRas
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
-    classify, covers_a_centre, raster_setup, setup_triangle, Rejected, SetupVertex, TriSetup,
-    FLAG_ALPHA_TEST, FLAG_TRANSPARENT,
+    classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_triangle, Corners8,
+    Rejected, SetupVertex, TriSetup, Verdict, FLAG_ALPHA_TEST, FLAG_TRANSPARENT,
 };
 use crate::shade::{
     flat_direct, flat_tile_to_target, shade_sample, shade_tile, shade_tile_to_target,
@@ -207,6 +207,8 @@ pub struct Renderer {
     workers: Workers,
     /// Per-material set-up flags of the current frame (kept for its allocation).
     mat_flags: Vec<u32>,
+    /// [`FrontParams::batch`]: off only in a test, to compare.
+    batch_front: bool,
 }
 
 /// The tile phase's scratch, one per pool thread, kept across frames so a steady stream of
@@ -397,6 +399,7 @@ impl Renderer {
             lights: FrameLights::default(),
             workers,
             mat_flags: Vec::new(),
+            batch_front: true,
         })
     }
 
@@ -766,6 +769,7 @@ impl Renderer {
             eye: camera.eye,
             eye_rel_clip: m,
             drop_uncovered: drop_uncovered && vp.sample_margin == 0,
+            batch: self.batch_front,
             level: self.opts.simd.level(),
         };
         self.chunks[..n_chunks]
@@ -884,6 +888,9 @@ struct FrontParams<'a> {
     /// Drop opaque triangles of at most 2 × 2 pixels that cover no pixel centre
     /// ([`covers_a_centre`]); only where every sample lies on a pixel centre.
     drop_uncovered: bool,
+    /// Classify eight triangles at a time ([`classify8`]); off only to test that it changes
+    /// nothing.
+    batch: bool,
     /// The build of the front end to run (what the CPU has and the options allow).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     level: Level,
@@ -905,11 +912,11 @@ fn front_end(
         Level::Avx2 => return unsafe { front_end_avx2(chunk, scene, range, v, fp) },
         Level::Baseline => {}
     }
-    front_end_impl(chunk, scene, range, v, fp)
+    front_end_impl::<wide::f32x8>(chunk, scene, range, v, fp)
 }
 
-/// [`front_end`] compiled for the AVX2 tier (with the set-up functions inlined into it):
-/// scalar code, but with three-operand VEX encoding and BMI.
+/// [`front_end`] compiled for the AVX2 tier (with the set-up functions inlined into it), in
+/// AVX2 lanes.
 ///
 /// # Safety
 /// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
@@ -922,10 +929,10 @@ unsafe fn front_end_avx2(
     v: &Vertices,
     fp: &FrontParams<'_>,
 ) {
-    front_end_impl(chunk, scene, range, v, fp)
+    front_end_impl::<crate::simd::avx2::F>(chunk, scene, range, v, fp)
 }
 
-/// [`front_end`] compiled for the AVX-512 tier.
+/// [`front_end`] compiled for the AVX-512 tier, in AVX2 lanes.
 ///
 /// # Safety
 /// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
@@ -938,105 +945,223 @@ unsafe fn front_end_avx512(
     v: &Vertices,
     fp: &FrontParams<'_>,
 ) {
-    front_end_impl(chunk, scene, range, v, fp)
+    front_end_impl::<crate::simd::avx2::F>(chunk, scene, range, v, fp)
 }
 
+/// The front end over `range`, in the lanes `F`: eight triangles at a time, classified together
+/// by [`classify8`], except that a triangle it cannot decide (one to clip, one with a bad index
+/// or a stored set-up, or a large one) takes [`front_one`]. Either way each triangle's verdict,
+/// counters and bin entries are those of [`front_one`], in submission order. On sphere_1m, whose
+/// triangles are kept, empty or uncovered in no pattern, that took the front end from 24.2 to
+/// 16.9 ms at one thread.
 #[inline(always)]
-fn front_end_impl(
+fn front_end_impl<F: F8>(
     chunk: &mut ChunkBins,
     scene: &Scene,
     range: std::ops::Range<usize>,
     v: &Vertices,
     fp: &FrontParams<'_>,
 ) {
-    let (vp, grid, cull_back, mat_flags) = (&fp.vp, &fp.grid, fp.cull_back, fp.mat_flags);
-    let (eye, eye_rel_clip) = (fp.eye, &fp.eye_rel_clip);
     chunk.clear();
-    // Samples off pixel centres may cover pixels of a tile whose centres the edges miss.
-    let slack = (vp.sample_margin > 0) as i32;
+    let mut f = FrontState {
+        // Samples off pixel centres may cover pixels of a tile whose centres the edges miss.
+        slack: (fp.vp.sample_margin > 0) as i32,
+        poly: Polygon::default(),
+        st: FrontStats::default(),
+    };
     let nv = v.screen.len();
-    let mut poly = Polygon::default();
-    let mut st = FrontStats::default();
-    for src in range {
-        st.input += 1;
-        let t = scene.triangles[src];
-        if t.iter().any(|&i| i as usize >= nv) {
-            st.invalid += 1;
+    let mut src = range.start;
+    while src < range.end {
+        if range.end - src < 8 || !fp.batch {
+            front_one(&mut f, chunk, scene, src, v, fp);
+            src += 1;
             continue;
         }
-        let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
-        let (o0, o1, o2) = (v.outcode[i0], v.outcode[i1], v.outcode[i2]);
-        if (o0 | o1 | o2) & OUT_NONFINITE != 0 {
-            st.nonfinite += 1;
-            continue;
-        }
-        if o0 & o1 & o2 != 0 {
-            st.culled_outside += 1;
-            continue;
-        }
-        let flags = mat_flags[scene.material_of(src) as usize];
-        let count = |e: Rejected, st: &mut FrontStats| match e {
-            Rejected::Degenerate => st.degenerate += 1,
-            Rejected::BackFace => st.backface += 1,
-            Rejected::NoSamples => st.no_samples += 1,
-            Rejected::NonFinite => st.nonfinite += 1,
-        };
-        let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| {
-            match setup_triangle(sv, vp, cull_back, src as u32, flags) {
-                Ok((ts, ta)) => {
-                    st.setup += 1;
-                    chunk.push(ts, ta, grid, slack, flags & FLAG_TRANSPARENT != 0)
-                }
-                Err(e) => count(e, st),
-            }
-        };
-        if o0 | o1 | o2 == 0 {
-            let sv = [
-                SetupVertex::original(v.screen[i0], 0),
-                SetupVertex::original(v.screen[i1], 1),
-                SetupVertex::original(v.screen[i2], 2),
-            ];
-            if flags != 0 {
-                // Cut-out and transparent triangles are stored set-up.
-                emit(sv, &mut st, chunk);
+        // The batch's lanes that classify8 can decide: valid indices, every corner inside
+        // every plane, opaque without cut-outs (binned by reference).
+        let mut corners = Corners8::default();
+        let mut plain = 0u32;
+        for l in 0..8 {
+            let t = scene.triangles[src + l];
+            let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
+            if i0 >= nv || i1 >= nv || i2 >= nv {
                 continue;
             }
-            match classify(sv, vp, cull_back) {
-                Ok(c) if fp.drop_uncovered && !covers_a_centre(&c, vp) => st.uncovered += 1,
-                Ok(c) => {
-                    st.setup += 1;
-                    let one_tile = grid.tile_of(c.bbox[0]) == grid.tile_of(c.bbox[2])
-                        && grid.tile_of(c.bbox[1]) == grid.tile_of(c.bbox[3]);
-                    let t = (!one_tile).then(|| raster_setup(&c, vp, 0));
-                    chunk.push_source(src as u32, c.bbox, t.as_ref(), grid, slack);
-                }
-                Err(e) => count(e, &mut st),
+            if v.outcode[i0] | v.outcode[i1] | v.outcode[i2] != 0
+                || fp.mat_flags[scene.material_of(src + l) as usize] != 0
+            {
+                continue;
             }
-        } else {
-            st.clipped += 1;
-            let clip64 = |i: usize| {
-                let c = v.clip[i];
-                if c.is_finite() {
-                    c.as_dvec4()
-                } else {
-                    transform64(scene.positions[i], eye, eye_rel_clip)
+            for (k, &i) in [i0, i1, i2].iter().enumerate() {
+                let s = v.screen[i];
+                corners.x[k][l] = s.x;
+                corners.y[k][l] = s.y;
+                corners.z[k][l] = s.z;
+                corners.inv_w[k][l] = s.inv_w;
+            }
+            plain |= 1 << l;
+        }
+        let (verdicts, bbox) = classify8::<F>(&corners, &fp.vp, fp.cull_back, fp.drop_uncovered);
+        for (l, &verdict) in verdicts.iter().enumerate() {
+            if plain >> l & 1 == 0 || verdict == Verdict::Large {
+                front_one(&mut f, chunk, scene, src + l, v, fp);
+                continue;
+            }
+            f.st.input += 1;
+            match verdict {
+                Verdict::Keep => {
+                    f.st.setup += 1;
+                    let b = [bbox[0][l], bbox[1][l], bbox[2][l], bbox[3][l]];
+                    bin_by_ref(&f, chunk, scene, src + l, b, v, fp);
                 }
-            };
-            // Corners outside a plane have garbage screen vertices, but the clipper never marks
-            // them as originals.
-            let originals = [v.screen[i0], v.screen[i1], v.screen[i2]];
-            if clip_triangle([clip64(i0), clip64(i1), clip64(i2)], vp, &mut poly) {
-                for fan in poly.fan() {
-                    let sv = fan.map(|c| SetupVertex::clipped(&c, &originals, vp));
-                    emit(sv, &mut st, chunk);
-                }
+                Verdict::Uncovered => f.st.uncovered += 1,
+                Verdict::Rejected(e) => f.st.count(e),
+                Verdict::Large => {}
+            }
+        }
+        src += 8;
+    }
+    chunk.finish(&fp.grid);
+    let bins = chunk.stats.bin_entries;
+    chunk.stats = f.st;
+    chunk.stats.bin_entries = bins;
+}
+
+/// What the front end carries from triangle to triangle.
+struct FrontState {
+    /// `slack` of [`ChunkBins::push`].
+    slack: i32,
+    /// The clipper's output, reused.
+    poly: Polygon,
+    /// The counters so far.
+    st: FrontStats,
+}
+
+impl FrontStats {
+    /// Counts a rejection.
+    #[inline(always)]
+    fn count(&mut self, e: Rejected) {
+        match e {
+            Rejected::Degenerate => self.degenerate += 1,
+            Rejected::BackFace => self.backface += 1,
+            Rejected::NoSamples => self.no_samples += 1,
+            Rejected::NonFinite => self.nonfinite += 1,
+        }
+    }
+}
+
+/// Bins source triangle `src`, classified with pixel box `bbox`, by reference: its raster
+/// set-up is needed only to skip the tiles of a box spanning several that its edges miss.
+#[inline(always)]
+fn bin_by_ref(
+    f: &FrontState,
+    chunk: &mut ChunkBins,
+    scene: &Scene,
+    src: usize,
+    bbox: [i32; 4],
+    v: &Vertices,
+    fp: &FrontParams<'_>,
+) {
+    let grid = &fp.grid;
+    let one_tile = grid.tile_of(bbox[0]) == grid.tile_of(bbox[2])
+        && grid.tile_of(bbox[1]) == grid.tile_of(bbox[3]);
+    let t = (!one_tile).then(|| {
+        let t = scene.triangles[src];
+        let sv = [
+            SetupVertex::original(v.screen[t[0] as usize], 0),
+            SetupVertex::original(v.screen[t[1] as usize], 1),
+            SetupVertex::original(v.screen[t[2] as usize], 2),
+        ];
+        raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
+    });
+    chunk.push_source(src as u32, bbox, t.as_ref(), grid, f.slack);
+}
+
+/// The front end of source triangle `src` alone: validation, the trivial reject against the
+/// outcodes, then classification and binning by reference, or set-up and storing (clipped
+/// pieces, cut-out and transparent triangles).
+#[inline(always)]
+fn front_one(
+    f: &mut FrontState,
+    chunk: &mut ChunkBins,
+    scene: &Scene,
+    src: usize,
+    v: &Vertices,
+    fp: &FrontParams<'_>,
+) {
+    let (vp, grid, cull_back) = (&fp.vp, &fp.grid, fp.cull_back);
+    let slack = f.slack;
+    let st = &mut f.st;
+    st.input += 1;
+    let t = scene.triangles[src];
+    let nv = v.screen.len();
+    if t.iter().any(|&i| i as usize >= nv) {
+        st.invalid += 1;
+        return;
+    }
+    let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
+    let (o0, o1, o2) = (v.outcode[i0], v.outcode[i1], v.outcode[i2]);
+    if (o0 | o1 | o2) & OUT_NONFINITE != 0 {
+        st.nonfinite += 1;
+        return;
+    }
+    if o0 & o1 & o2 != 0 {
+        st.culled_outside += 1;
+        return;
+    }
+    let flags = fp.mat_flags[scene.material_of(src) as usize];
+    let emit =
+        |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| match setup_triangle(
+            sv, vp, cull_back, src as u32, flags,
+        ) {
+            Ok((ts, ta)) => {
+                st.setup += 1;
+                chunk.push(ts, ta, grid, slack, flags & FLAG_TRANSPARENT != 0)
+            }
+            Err(e) => st.count(e),
+        };
+    if o0 | o1 | o2 == 0 {
+        let sv = [
+            SetupVertex::original(v.screen[i0], 0),
+            SetupVertex::original(v.screen[i1], 1),
+            SetupVertex::original(v.screen[i2], 2),
+        ];
+        if flags != 0 {
+            // Cut-out and transparent triangles are stored set-up.
+            emit(sv, st, chunk);
+            return;
+        }
+        match classify(sv, vp, cull_back) {
+            Ok(c) if fp.drop_uncovered && !covers_a_centre(&c, vp) => st.uncovered += 1,
+            Ok(c) => {
+                st.setup += 1;
+                let one_tile = grid.tile_of(c.bbox[0]) == grid.tile_of(c.bbox[2])
+                    && grid.tile_of(c.bbox[1]) == grid.tile_of(c.bbox[3]);
+                let t = (!one_tile).then(|| raster_setup(&c, vp, 0));
+                chunk.push_source(src as u32, c.bbox, t.as_ref(), grid, slack);
+            }
+            Err(e) => st.count(e),
+        }
+    } else {
+        st.clipped += 1;
+        let clip64 = |i: usize| {
+            let c = v.clip[i];
+            if c.is_finite() {
+                c.as_dvec4()
+            } else {
+                transform64(scene.positions[i], fp.eye, &fp.eye_rel_clip)
+            }
+        };
+        // Corners outside a plane have garbage screen vertices, but the clipper never marks
+        // them as originals.
+        let originals = [v.screen[i0], v.screen[i1], v.screen[i2]];
+        if clip_triangle([clip64(i0), clip64(i1), clip64(i2)], vp, &mut f.poly) {
+            for fan in f.poly.fan() {
+                let sv = fan.map(|c| SetupVertex::clipped(&c, &originals, vp));
+                emit(sv, st, chunk);
             }
         }
     }
-    chunk.finish(grid);
-    let bins = chunk.stats.bin_entries;
-    chunk.stats = st;
-    chunk.stats.bin_entries = bins;
 }
 
 /// The tile phase of one tile: per sample position the opaque pass (deferred or forward) and
@@ -1648,6 +1773,137 @@ impl RayFrame {
             far: fa,
             p22: (fa + n) / (n - fa),
             p32: 2.0 * fa * n / (n - fa),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::binning::TriRef;
+    use crate::demo::Lcg;
+    use crate::scene::Material;
+    use crate::simd::Simd;
+    use glam::Vec3;
+
+    /// Triangles of every kind the front end tells apart, shuffled, so that batches of eight
+    /// mix them: sub-pixel, small, large (beyond `classify8`'s bounds), degenerate, crossing
+    /// the near plane, outside, with a NaN corner or a bad index, transparent.
+    fn mixed_scene(seed: u64) -> Scene {
+        let mut rng = Lcg::new(seed);
+        let mut r = || rng.next_f32();
+        let mut positions = Vec::new();
+        let mut triangles = Vec::new();
+        for i in 0..3000 {
+            let c = Vec3::new(r() * 4.0 - 2.0, r() * 3.0 - 1.5, r() * 4.0 - 3.0);
+            let size = match i % 5 {
+                0 => 0.0005,
+                1 => 0.003,
+                2 => 0.05,
+                3 => 3.0,
+                _ => 0.0,
+            };
+            let base = positions.len() as u32;
+            for _ in 0..3 {
+                let d = Vec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * size;
+                positions.push(if i % 97 == 0 { Vec3::NAN } else { c + d });
+            }
+            triangles.push([base, base + 1, base + 2]);
+        }
+        let mut s = Scene::from_triangles(positions, triangles).unwrap();
+        // Indices past the vertices, which `Scene::validate` would refuse but a caller's
+        // scene may hold: the front end drops them.
+        for t in s.triangles.iter_mut().step_by(89) {
+            t[2] = 1 << 30;
+        }
+        s.materials.push(Material {
+            opacity: 0.5,
+            ..Material::diffuse("glass", Vec3::ONE)
+        });
+        s.triangle_materials = (0..s.triangles.len() as u32)
+            .map(|i| (i % 13 == 0) as u32)
+            .collect();
+        s
+    }
+
+    /// Every bin of every chunk, opaque and transparent, and the stored set-ups.
+    type Binned = (
+        Vec<Vec<TriRef>>,
+        Vec<Vec<TriRef>>,
+        Vec<TriSetup>,
+        FrontStats,
+    );
+
+    fn binned(r: &mut Renderer, scene: &Scene, cam: &Camera, drop_uncovered: bool) -> Binned {
+        let (grid, _, n, stats) = r.front(scene, cam, 320, 200, drop_uncovered).unwrap();
+        let chunks = &r.chunks[..n];
+        let bins = |f: &dyn Fn(&ChunkBins, usize) -> Vec<TriRef>| {
+            (0..grid.count())
+                .flat_map(|t| chunks.iter().map(move |c| f(c, t)))
+                .collect()
+        };
+        (
+            bins(&|c, t| c.bin(t).to_vec()),
+            bins(&|c, t| c.transparent_bin(t).to_vec()),
+            chunks.iter().flat_map(|c| c.tris.iter().copied()).collect(),
+            stats.front,
+        )
+    }
+
+    #[test]
+    fn eight_at_a_time_bins_exactly_what_one_at_a_time_does() {
+        let cam = Camera {
+            eye: Vec3::new(0.0, 0.0, 1.0),
+            target: Vec3::new(0.0, 0.0, -1.0),
+            up: Vec3::Y,
+            fov_y_deg: 60.0,
+            near: 0.05,
+            far: 10.0,
+        };
+        for seed in [1, 2] {
+            let scene = mixed_scene(seed);
+            for (simd, cull, samples, bits) in [
+                (Simd::Auto, false, 1, 8),
+                (Simd::Baseline, true, 1, 4),
+                (Simd::Auto, false, 4, 8),
+            ] {
+                let mut r = Renderer::new(RenderOptions {
+                    threads: 2,
+                    simd,
+                    cull_back_faces: cull,
+                    samples,
+                    subpixel_bits: bits,
+                    ..RenderOptions::default()
+                })
+                .unwrap();
+                for drop_uncovered in [true, false] {
+                    r.batch_front = false;
+                    let one = binned(&mut r, &scene, &cam, drop_uncovered);
+                    r.batch_front = true;
+                    let eight = binned(&mut r, &scene, &cam, drop_uncovered);
+                    let st = &one.3;
+                    let what = format!("seed {seed} {simd:?} cull {cull} samples {samples}");
+                    assert_eq!(eight, one, "{what}");
+                    // Every kind occurred, so every verdict was compared.
+                    for (n, kind) in [
+                        (st.setup, "set up"),
+                        (st.no_samples, "empty"),
+                        (st.clipped, "clipped"),
+                        (st.invalid, "bad index"),
+                        (st.nonfinite, "NaN"),
+                        (st.degenerate, "degenerate"),
+                        (st.culled_outside, "outside"),
+                    ] {
+                        assert!(n > 0, "no triangle {kind}: {st:?} ({what})");
+                    }
+                    if drop_uncovered && samples == 1 {
+                        assert!(st.uncovered > 0, "{st:?} ({what})");
+                    }
+                    if cull {
+                        assert!(st.backface > 0, "{st:?} ({what})");
+                    }
+                }
+            }
         }
     }
 }

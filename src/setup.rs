@@ -23,6 +23,7 @@
 //! `⌊(K + bias)/256⌋` (an arithmetic shift) and the steps (see [`TriSetup::edge_at`]).
 
 use crate::clip::ClipVertex;
+use crate::simd::{F8, I8};
 use crate::vertex::{ScreenVertex, Viewport};
 use glam::Vec3;
 
@@ -322,6 +323,137 @@ pub fn classify_binned(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
         front,
         bbox: [x0, y0, x1, y1],
     }
+}
+
+/// The snapped corners of eight triangles, lane `l` triangle `l`: `x[k][l]` is corner `k`'s x.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct Corners8 {
+    pub x: [[i32; 8]; 3],
+    pub y: [[i32; 8]; 3],
+    pub z: [[f32; 8]; 3],
+    pub inv_w: [[f32; 8]; 3],
+}
+
+/// What [`classify8`] decided for one lane.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub(crate) enum Verdict {
+    /// Passed [`classify`] (and, where asked, [`covers_a_centre`]): bin it with its box.
+    Keep,
+    /// Rejected as [`classify`] would reject it.
+    Rejected(Rejected),
+    /// Covers no pixel centre ([`covers_a_centre`]).
+    Uncovered,
+    /// A corner lies 2^13 sub-pixel units or more from corner 0 on some axis: not decided
+    /// here (the scalar [`classify`] does it).
+    Large,
+}
+
+/// Corner offsets below this many sub-pixel units keep [`classify8`]'s products within `i32`:
+/// `Δ·Δ < 2^28` for the area, and the edge values at the box's centres likewise.
+const SMALL: i32 = 1 << 13;
+
+/// [`classify`] (and [`covers_a_centre`] where `drop_uncovered`) of eight triangles at once, in
+/// `i32` lanes: the same verdicts, checked in the same order, and the same pixel boxes, for
+/// every triangle whose corners lie within [`SMALL`] of its corner 0; larger ones answer
+/// [`Verdict::Large`]. Exact because those bounds keep every product and sum below 2^31: the
+/// area's `Δ·Δ`, and the edge values `Δ·(s − v)` at the box's centres, whose distance from a
+/// corner is below the triangle's extent (a non-empty box lies within the corners' box, with
+/// no multisampling margin where centres are tested). Lanes outside the bounds wrap, harmlessly.
+#[inline(always)]
+pub(crate) fn classify8<F: F8>(
+    c: &Corners8,
+    vp: &Viewport,
+    cull_back: bool,
+    drop_uncovered: bool,
+) -> ([Verdict; 8], [[i32; 8]; 4]) {
+    let i = F::I::splat;
+    let zero = i(0);
+    let x = c.x.map(F::I::new);
+    let y = c.y.map(F::I::new);
+    let (d1x, d1y) = (x[1] - x[0], y[1] - y[0]);
+    let (d2x, d2y) = (x[2] - x[0], y[2] - y[0]);
+    let within = |d: F::I| d.cmp_gt(i(-SMALL)) & d.cmp_lt(i(SMALL));
+    let small = within(d1x) & within(d1y) & within(d2x) & within(d2y);
+    let area = d1x * d2y - d2x * d1y;
+    let front = area.cmp_lt(zero);
+    let degenerate = area.cmp_eq(zero);
+    // The pixel box, as in `classify_binned`.
+    let (m, half) = (i(vp.sample_margin), i(vp.one / 2));
+    let xmin = x[0].min(x[1]).min(x[2]) - m;
+    let xmax = x[0].max(x[1]).max(x[2]) + m;
+    let ymin = y[0].min(y[1]).min(y[2]) - m;
+    let ymax = y[0].max(y[1]).max(y[2]) + m;
+    let ceil_shr = |a: F::I| zero - (zero - a).shr(vp.bits);
+    let x0 = (i(vp.cx) + ceil_shr(xmin - half)).max(zero);
+    let x1 = (i(vp.cx) + (xmax - half).shr(vp.bits)).min(i(vp.width as i32 - 1));
+    let y0 = (i(vp.cy) + ceil_shr(ymin - half)).max(zero);
+    let y1 = (i(vp.cy) + (ymax - half).shr(vp.bits)).min(i(vp.height as i32 - 1));
+    let empty = x0.cmp_gt(x1) | y0.cmp_gt(y1);
+    let mut finite = i(-1);
+    for k in 0..3 {
+        let (z, w) = (F::new(c.z[k]), F::new(c.inv_w[k]));
+        finite = finite & (z.is_finite() & w.is_finite() & w.cmp_gt(F::splat(0.0))).to_bits();
+    }
+    let mut uncovered = zero;
+    if drop_uncovered {
+        // `covers_a_centre` on the corners re-ordered to positive area.
+        let (wide, high) = (x1.cmp_gt(x0), y1.cmp_gt(y0));
+        let tiny = (x1 - x0).cmp_lt(i(2)) & (y1 - y0).cmp_lt(i(2));
+        let one = i(vp.one);
+        let sx = (x0 - i(vp.cx)) * one + half;
+        let sy = (y0 - i(vp.cy)) * one + half;
+        let vx = [x[0], front.blend(x[2], x[1]), front.blend(x[1], x[2])];
+        let vy = [y[0], front.blend(y[2], y[1]), front.blend(y[1], y[2])];
+        let mut inside = [i(-1); 4];
+        for k in 0..3 {
+            let (ax, ay, bx, by) = (vx[k], vy[k], vx[(k + 1) % 3], vy[(k + 1) % 3]);
+            let (dx, dy) = (bx - ax, by - ay);
+            let top_left = (dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero);
+            // The fill rule's bias: 0 on a top or left edge, −1 (all bits) elsewhere.
+            let e = dx * (sy - ay) - dy * (sx - ax) + !top_left;
+            let ex = (zero - dy * one) & wide;
+            let ey = (dx * one) & high;
+            let ok = |v: F::I| v.cmp_gt(i(-1));
+            inside[0] = inside[0] & ok(e);
+            inside[1] = inside[1] & ok(e + ex);
+            inside[2] = inside[2] & ok(e + ey);
+            inside[3] = inside[3] & ok(e + ex + ey);
+        }
+        uncovered = tiny & !(inside[0] | inside[1] | inside[2] | inside[3]);
+    }
+    let masks = [
+        small.move_mask(),
+        degenerate.move_mask(),
+        front.move_mask(),
+        empty.move_mask(),
+        finite.move_mask(),
+        uncovered.move_mask(),
+    ];
+    let [small, degenerate, front, empty, finite, uncovered] = masks;
+    let mut verdicts = [Verdict::Large; 8];
+    for (l, v) in verdicts.iter_mut().enumerate() {
+        let on = |m: u32| m >> l & 1 != 0;
+        *v = if !on(small) {
+            Verdict::Large
+        } else if on(degenerate) {
+            Verdict::Rejected(Rejected::Degenerate)
+        } else if cull_back && !on(front) {
+            Verdict::Rejected(Rejected::BackFace)
+        } else if on(empty) {
+            Verdict::Rejected(Rejected::NoSamples)
+        } else if !on(finite) {
+            Verdict::Rejected(Rejected::NonFinite)
+        } else if on(uncovered) {
+            Verdict::Uncovered
+        } else {
+            Verdict::Keep
+        };
+    }
+    (
+        verdicts,
+        [x0.to_array(), y0.to_array(), x1.to_array(), y1.to_array()],
+    )
 }
 
 /// Linear functions of the pixel position through the three corners' values.

@@ -79,6 +79,12 @@ pub(crate) trait I8:
     fn to_array(self) -> [i32; 8];
     /// Shift every lane left by `N` bits.
     fn shl<const N: i32>(self) -> Self;
+    /// Arithmetic shift right of every lane by `n` (below 32).
+    fn shr(self, n: u32) -> Self;
+    /// Lane-wise minimum.
+    fn min(self, rhs: Self) -> Self;
+    /// Lane-wise maximum.
+    fn max(self, rhs: Self) -> Self;
     /// Lane mask of `self > rhs`.
     fn cmp_gt(self, rhs: Self) -> Self;
     /// Lane mask of `self < rhs`.
@@ -189,6 +195,18 @@ impl I8 for i32x8 {
     #[inline(always)]
     fn shl<const N: i32>(self) -> Self {
         self << N
+    }
+    #[inline(always)]
+    fn shr(self, n: u32) -> Self {
+        self >> n
+    }
+    #[inline(always)]
+    fn min(self, rhs: Self) -> Self {
+        i32x8::min(self, rhs)
+    }
+    #[inline(always)]
+    fn max(self, rhs: Self) -> Self {
+        i32x8::max(self, rhs)
     }
     #[inline(always)]
     fn cmp_gt(self, rhs: Self) -> Self {
@@ -495,6 +513,18 @@ pub(crate) mod avx2 {
             I(avx!(_mm256_slli_epi32::<N>(self.0)))
         }
         #[inline(always)]
+        fn shr(self, n: u32) -> I {
+            I(avx!(_mm256_sra_epi32(self.0, _mm_cvtsi32_si128(n as i32))))
+        }
+        #[inline(always)]
+        fn min(self, rhs: I) -> I {
+            I(avx!(_mm256_min_epi32(self.0, rhs.0)))
+        }
+        #[inline(always)]
+        fn max(self, rhs: I) -> I {
+            I(avx!(_mm256_max_epi32(self.0, rhs.0)))
+        }
+        #[inline(always)]
         fn cmp_gt(self, rhs: I) -> I {
             I(avx!(_mm256_cmpgt_epi32(self.0, rhs.0)))
         }
@@ -603,6 +633,9 @@ mod tests {
             i(xi.cmp_eq(y.to_bits()) | !xi),
             i(xi * y.to_bits() + xi.shl::<8>() - I8::splat(3)),
             i(xi.cmp_gt(y.to_bits()).blend(xi, y.to_bits())),
+            i(xi.shr(0) + xi.shr(5) + xi.shr(31)),
+            i(xi.min(y.to_bits())),
+            i(xi.max(y.to_bits())),
             [
                 xi.move_mask(),
                 xi.any() as u32,
