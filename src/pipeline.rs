@@ -29,7 +29,9 @@ use crate::shade::{
 use crate::simd::{Level, F8};
 use crate::target::{split_target, Framebuffer, Target, TileTarget};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
-use crate::vertex::{transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE};
+use crate::vertex::{
+    clip_of, transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE,
+};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -1145,7 +1147,7 @@ fn front_one(
     } else {
         st.clipped += 1;
         let clip64 = |i: usize| {
-            let c = v.clip[i];
+            let c = clip_of(scene.positions[i], fp.eye, &fp.eye_rel_clip);
             if c.is_finite() {
                 c.as_dvec4()
             } else {

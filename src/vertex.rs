@@ -336,8 +336,6 @@ pub struct ScreenVertex {
 /// The vertex phase's output, reused across frames.
 #[derive(Default, Debug)]
 pub struct Vertices {
-    /// Clip-space positions.
-    pub clip: Vec<Vec4>,
     /// Snapped window-space vertices (meaningful where the outcode is 0).
     pub screen: Vec<ScreenVertex>,
     /// Outcodes (`OUT_*` bits).
@@ -368,26 +366,22 @@ pub fn transform(
     simd: crate::simd::Simd,
 ) {
     let n = positions.len();
-    out.clip.resize(n, Vec4::ZERO);
     out.screen.resize(n, ScreenVertex::default());
     out.outcode.resize(n, 0);
     let level = simd.level();
     positions
         .par_chunks(BATCH)
-        .zip(out.clip.par_chunks_mut(BATCH))
         .zip(out.screen.par_chunks_mut(BATCH))
         .zip(out.outcode.par_chunks_mut(BATCH))
-        .for_each(|(((p, c), s), o)| {
-            let batch = Batch { p, c, s, o };
+        .for_each(|((p, s), o)| {
+            let batch = Batch { p, s, o };
             transform_batch_at(level, batch, eye, eye_rel_clip, vp);
         });
 }
 
-/// One batch of [`transform`]: positions in, clip coordinates, snapped vertices and outcodes
-/// out (equal lengths).
+/// One batch of [`transform`]: positions in, snapped vertices and outcodes out (equal lengths).
 struct Batch<'a> {
     p: &'a [Vec3],
-    c: &'a mut [Vec4],
     s: &'a mut [ScreenVertex],
     o: &'a mut [u8],
 }
@@ -435,13 +429,8 @@ fn transform_batch(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) 
 /// One vertex of [`transform_batch`], scalar: the reference the 8-wide path equals, and the
 /// path of a batch's last few vertices and of vertices near a clip plane.
 #[inline(always)]
-fn transform_one(
-    p: Vec3,
-    eye: Vec3,
-    eye_rel_clip: &Mat4,
-    vp: &Viewport,
-) -> (Vec4, ScreenVertex, u8) {
-    let clip = *eye_rel_clip * (p - eye).extend(1.0);
+fn transform_one(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) -> (ScreenVertex, u8) {
+    let clip = clip_of(p, eye, eye_rel_clip);
     let mut code = vp.outcode(clip);
     if code == OUT_NONFINITE && p.is_finite() {
         code = vp.outcode64(transform64(p, eye, eye_rel_clip));
@@ -451,7 +440,16 @@ fn transform_one(
     } else {
         ScreenVertex::default()
     };
-    (clip, s, code)
+    (s, code)
+}
+
+/// The clip coordinates of position `p` exactly as [`transform`] computes them (which keeps
+/// only the snapped vertex and the outcode): for the clipper, which needs them for the few
+/// triangles that cross a plane. Storing them for every vertex cost a 16-byte write per vertex
+/// per frame.
+#[inline]
+pub fn clip_of(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4) -> Vec4 {
+    *eye_rel_clip * (p - eye).extend(1.0)
 }
 
 /// [`transform_batch`] 8 vertices at a time, in structure-of-arrays lanes: glam's matrix
@@ -461,7 +459,7 @@ fn transform_one(
 /// outcode falls back to f64, takes the scalar path.
 #[inline(always)]
 fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
-    let n = b.p.len().min(b.c.len()).min(b.s.len()).min(b.o.len());
+    let n = b.p.len().min(b.s.len()).min(b.o.len());
     let full = n / 8 * 8;
     let splat = F::splat;
     let col = |v: Vec4| [splat(v.x), splat(v.y), splat(v.z), splat(v.w)];
@@ -510,13 +508,11 @@ fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
         let y = ((sy + splat(M)) - splat(M)).trunc_int().to_array();
         let z = ((splat(vp.zs) * (cz * inv_w) + splat(vp.zr) * inv_w) + splat(vp.zo)).to_array();
         let (iw, code, slow) = (inv_w.to_array(), code.to_array(), slow.move_mask());
-        let cl = cl.map(|v| v.to_array());
         for l in 0..8 {
-            let (c, s, o) = if slow >> l & 1 != 0 {
+            let (s, o) = if slow >> l & 1 != 0 {
                 transform_one(p[l], eye, m, vp)
             } else {
                 let code = code[l] as u8;
-                let c = Vec4::new(cl[0][l], cl[1][l], cl[2][l], cl[3][l]);
                 let s = if code == 0 {
                     ScreenVertex {
                         x: x[l],
@@ -527,15 +523,14 @@ fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
                 } else {
                     ScreenVertex::default()
                 };
-                (c, s, code)
+                (s, code)
             };
-            b.c[i + l] = c;
             b.s[i + l] = s;
             b.o[i + l] = o;
         }
     }
     for i in full..n {
-        (b.c[i], b.s[i], b.o[i]) = transform_one(b.p[i], eye, m, vp);
+        (b.s[i], b.o[i]) = transform_one(b.p[i], eye, m, vp);
     }
 }
 
@@ -612,21 +607,16 @@ mod tests {
         m: &Mat4,
         vp: &Viewport,
         level: Level,
-    ) -> (Vec<Vec4>, Vec<ScreenVertex>, Vec<u8>) {
+    ) -> (Vec<ScreenVertex>, Vec<u8>) {
         let n = p.len();
-        let (mut c, mut s, mut o) = (
-            vec![Vec4::ZERO; n],
-            vec![ScreenVertex::default(); n],
-            vec![0; n],
-        );
+        let (mut s, mut o) = (vec![ScreenVertex::default(); n], vec![0; n]);
         let b = Batch {
             p,
-            c: &mut c,
             s: &mut s,
             o: &mut o,
         };
         transform_batch_at(level, b, eye, m, vp);
-        (c, s, o)
+        (s, o)
     }
 
     #[test]
@@ -667,27 +657,18 @@ mod tests {
         for m in [cam, direct] {
             for eye in [Vec3::ZERO, Vec3::new(0.3, 0.2, 4.0)] {
                 let want: Vec<_> = p.iter().map(|&q| transform_one(q, eye, &m, &vp)).collect();
-                let bits = |c: Vec4, s: ScreenVertex, o: u8| {
-                    (
-                        c.to_array().map(f32::to_bits),
-                        s.x,
-                        s.y,
-                        s.z.to_bits(),
-                        s.inv_w.to_bits(),
-                        o,
-                    )
-                };
+                let bits = |s: ScreenVertex, o: u8| (s.x, s.y, s.z.to_bits(), s.inv_w.to_bits(), o);
                 let mut builds: Vec<Level> = crate::simd::Simd::ALL.map(|s| s.level()).to_vec();
                 builds.dedup();
                 for level in builds {
                     // Odd lengths too, for the scalar tail.
                     for len in [p.len(), 8 * 3 + 5] {
-                        let (c, s, o) = batch_out(&p[..len], eye, &m, &vp, level);
+                        let (s, o) = batch_out(&p[..len], eye, &m, &vp, level);
                         for i in 0..len {
-                            let (wc, ws, wo) = want[i];
+                            let (ws, wo) = want[i];
                             assert_eq!(
-                                bits(c[i], s[i], o[i]),
-                                bits(wc, ws, wo),
+                                bits(s[i], o[i]),
+                                bits(ws, wo),
                                 "vertex {i} {:?} {level:?}",
                                 p[i]
                             );
