@@ -994,13 +994,9 @@ fn front_end_impl<F: F8>(
             {
                 continue;
             }
-            for (k, &i) in [i0, i1, i2].iter().enumerate() {
-                let s = v.screen[i];
-                corners.x[k][l] = s.x;
-                corners.y[k][l] = s.y;
-                corners.z[k][l] = s.z;
-                corners.inv_w[k][l] = s.inv_w;
-            }
+            corners.set(0, l, &v.screen[i0]);
+            corners.set(1, l, &v.screen[i1]);
+            corners.set(2, l, &v.screen[i2]);
             plain |= 1 << l;
         }
         let (verdicts, bbox) = classify8::<F>(&corners, &fp.vp, fp.cull_back, fp.drop_uncovered);

@@ -325,13 +325,22 @@ pub fn classify_binned(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
     }
 }
 
-/// The snapped corners of eight triangles, lane `l` triangle `l`: `x[k][l]` is corner `k`'s x.
+/// The snapped corners of eight triangles, lane `l` triangle `l`, stored a vertex at a time and
+/// transposed into lanes by [`I8::transpose`]. Against storing them field by field into
+/// per-lane arrays loaded as vectors, that took sphere_1m's front end from 16.85 to 16.36 ms
+/// (one thread) and its frame from 564.0 to 559.1 M instructions.
 #[derive(Clone, Copy, Default)]
 pub(crate) struct Corners8 {
-    pub x: [[i32; 8]; 3],
-    pub y: [[i32; 8]; 3],
-    pub z: [[f32; 8]; 3],
-    pub inv_w: [[f32; 8]; 3],
+    /// `q[k][l]`: corner `k` of lane `l` as `[x, y, z bits, 1/w bits]`.
+    pub q: [[[i32; 4]; 8]; 3],
+}
+
+impl Corners8 {
+    /// Puts `s` as corner `k` of lane `l`.
+    #[inline(always)]
+    pub fn set(&mut self, k: usize, l: usize, s: &ScreenVertex) {
+        self.q[k][l] = [s.x, s.y, s.z.to_bits() as i32, s.inv_w.to_bits() as i32];
+    }
 }
 
 /// What [`classify8`] decided for one lane.
@@ -369,8 +378,14 @@ pub(crate) fn classify8<F: F8>(
 ) -> ([Verdict; 8], [[i32; 8]; 4]) {
     let i = F::I::splat;
     let zero = i(0);
-    let x = c.x.map(F::I::new);
-    let y = c.y.map(F::I::new);
+    let [q0, q1, q2] = [
+        F::I::transpose(&c.q[0]),
+        F::I::transpose(&c.q[1]),
+        F::I::transpose(&c.q[2]),
+    ];
+    let x = [q0[0], q1[0], q2[0]];
+    let y = [q0[1], q1[1], q2[1]];
+    let zw = [[q0[2], q0[3]], [q1[2], q1[3]], [q2[2], q2[3]]];
     let (d1x, d1y) = (x[1] - x[0], y[1] - y[0]);
     let (d2x, d2y) = (x[2] - x[0], y[2] - y[0]);
     let within = |d: F::I| d.cmp_gt(i(-SMALL)) & d.cmp_lt(i(SMALL));
@@ -391,8 +406,8 @@ pub(crate) fn classify8<F: F8>(
     let y1 = (i(vp.cy) + (ymax - half).shr(vp.bits)).min(i(vp.height as i32 - 1));
     let empty = x0.cmp_gt(x1) | y0.cmp_gt(y1);
     let mut finite = i(-1);
-    for k in 0..3 {
-        let (z, w) = (F::new(c.z[k]), F::new(c.inv_w[k]));
+    for [z, w] in zw {
+        let (z, w) = (z.to_bits(), w.to_bits());
         finite = finite & (z.is_finite() & w.is_finite() & w.cmp_gt(F::splat(0.0))).to_bits();
     }
     let mut uncovered = zero;

@@ -79,6 +79,8 @@ pub(crate) trait I8:
     fn to_array(self) -> [i32; 8];
     /// Shift every lane left by `N` bits.
     fn shl<const N: i32>(self) -> Self;
+    /// Eight rows of four values to four vectors: lane `l` of vector `j` is `rows[l][j]`.
+    fn transpose(rows: &[[i32; 4]; 8]) -> [Self; 4];
     /// Arithmetic shift right of every lane by `n` (below 32).
     fn shr(self, n: u32) -> Self;
     /// Lane-wise minimum.
@@ -195,6 +197,16 @@ impl I8 for i32x8 {
     #[inline(always)]
     fn shl<const N: i32>(self) -> Self {
         self << N
+    }
+    #[inline(always)]
+    fn transpose(rows: &[[i32; 4]; 8]) -> [Self; 4] {
+        let col = |j: usize| {
+            i32x8::new([
+                rows[0][j], rows[1][j], rows[2][j], rows[3][j], rows[4][j], rows[5][j], rows[6][j],
+                rows[7][j],
+            ])
+        };
+        [col(0), col(1), col(2), col(3)]
     }
     #[inline(always)]
     fn shr(self, n: u32) -> Self {
@@ -513,6 +525,26 @@ pub(crate) mod avx2 {
             I(avx!(_mm256_slli_epi32::<N>(self.0)))
         }
         #[inline(always)]
+        fn transpose(rows: &[[i32; 4]; 8]) -> [I; 4] {
+            let row = |l: usize| avx!(_mm_loadu_si128(rows[l].as_ptr().cast()));
+            // Rows l and l + 4 in the two halves of one register, then a 4 × 4 transpose in
+            // each half.
+            let r0 = avx!(_mm256_set_m128i(row(4), row(0)));
+            let r1 = avx!(_mm256_set_m128i(row(5), row(1)));
+            let r2 = avx!(_mm256_set_m128i(row(6), row(2)));
+            let r3 = avx!(_mm256_set_m128i(row(7), row(3)));
+            let t0 = avx!(_mm256_unpacklo_epi32(r0, r1));
+            let t1 = avx!(_mm256_unpackhi_epi32(r0, r1));
+            let t2 = avx!(_mm256_unpacklo_epi32(r2, r3));
+            let t3 = avx!(_mm256_unpackhi_epi32(r2, r3));
+            [
+                I(avx!(_mm256_unpacklo_epi64(t0, t2))),
+                I(avx!(_mm256_unpackhi_epi64(t0, t2))),
+                I(avx!(_mm256_unpacklo_epi64(t1, t3))),
+                I(avx!(_mm256_unpackhi_epi64(t1, t3))),
+            ]
+        }
+        #[inline(always)]
         fn shr(self, n: u32) -> I {
             I(avx!(_mm256_sra_epi32(self.0, _mm_cvtsi32_si128(n as i32))))
         }
@@ -636,17 +668,25 @@ mod tests {
             i(xi.shr(0) + xi.shr(5) + xi.shr(31)),
             i(xi.min(y.to_bits())),
             i(xi.max(y.to_bits())),
-            [
-                xi.move_mask(),
-                xi.any() as u32,
-                xi.all() as u32,
-                xi.none() as u32,
-                0,
-                0,
-                0,
-                0,
-            ],
         ]
+        .into_iter()
+        .chain(
+            F::I::transpose(&std::array::from_fn(|l| {
+                [a[l], b[l], a[7 - l], l as f32].map(|v| v.to_bits() as i32)
+            }))
+            .map(i),
+        )
+        .chain([[
+            xi.move_mask(),
+            xi.any() as u32,
+            xi.all() as u32,
+            xi.none() as u32,
+            0,
+            0,
+            0,
+            0,
+        ]])
+        .collect()
     }
 
     #[cfg(target_arch = "x86_64")]
