@@ -1010,7 +1010,18 @@ fn front_end_impl<F: F8>(
                 Verdict::Keep => {
                     f.st.setup += 1;
                     let b = [bbox[0][l], bbox[1][l], bbox[2][l], bbox[3][l]];
-                    bin_by_ref(&f, chunk, scene, src + l, b, v, fp);
+                    // The corners again, re-ordered by `classify_binned` (classify8 keeps no
+                    // re-ordered copy), only for a box spanning several tiles.
+                    let setup = || {
+                        let t = scene.triangles[src + l];
+                        let sv = [
+                            SetupVertex::original(v.screen[t[0] as usize], 0),
+                            SetupVertex::original(v.screen[t[1] as usize], 1),
+                            SetupVertex::original(v.screen[t[2] as usize], 2),
+                        ];
+                        raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
+                    };
+                    bin_by_ref(chunk, &fp.grid, f.slack, src + l, b, setup);
                 }
                 Verdict::Uncovered => f.st.uncovered += 1,
                 Verdict::Rejected(e) => f.st.count(e),
@@ -1048,31 +1059,22 @@ impl FrontStats {
     }
 }
 
-/// Bins source triangle `src`, classified with pixel box `bbox`, by reference: its raster
-/// set-up is needed only to skip the tiles of a box spanning several that its edges miss.
+/// Bins source triangle `src`, classified with pixel box `bbox`, by reference. Its raster
+/// set-up (`setup`) is made only for a box spanning several tiles, to skip those its edges
+/// miss.
 #[inline(always)]
 fn bin_by_ref(
-    f: &FrontState,
     chunk: &mut ChunkBins,
-    scene: &Scene,
+    grid: &TileGrid,
+    slack: i32,
     src: usize,
     bbox: [i32; 4],
-    v: &Vertices,
-    fp: &FrontParams<'_>,
+    setup: impl FnOnce() -> TriSetup,
 ) {
-    let grid = &fp.grid;
     let one_tile = grid.tile_of(bbox[0]) == grid.tile_of(bbox[2])
         && grid.tile_of(bbox[1]) == grid.tile_of(bbox[3]);
-    let t = (!one_tile).then(|| {
-        let t = scene.triangles[src];
-        let sv = [
-            SetupVertex::original(v.screen[t[0] as usize], 0),
-            SetupVertex::original(v.screen[t[1] as usize], 1),
-            SetupVertex::original(v.screen[t[2] as usize], 2),
-        ];
-        raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
-    });
-    chunk.push_source(src as u32, bbox, t.as_ref(), grid, f.slack);
+    let t = if one_tile { None } else { Some(setup()) };
+    chunk.push_source(src as u32, bbox, t.as_ref(), grid, slack);
 }
 
 /// The front end of source triangle `src` alone: validation, the trivial reject against the
@@ -1133,10 +1135,7 @@ fn front_one(
             Ok(c) if fp.drop_uncovered && !covers_a_centre(&c, vp) => st.uncovered += 1,
             Ok(c) => {
                 st.setup += 1;
-                let one_tile = grid.tile_of(c.bbox[0]) == grid.tile_of(c.bbox[2])
-                    && grid.tile_of(c.bbox[1]) == grid.tile_of(c.bbox[3]);
-                let t = (!one_tile).then(|| raster_setup(&c, vp, 0));
-                chunk.push_source(src as u32, c.bbox, t.as_ref(), grid, slack);
+                bin_by_ref(chunk, grid, slack, src, c.bbox, || raster_setup(&c, vp, 0));
             }
             Err(e) => st.count(e),
         }
