@@ -213,6 +213,15 @@ pub struct Renderer {
     batch_front: bool,
 }
 
+/// How many tiles one rayon job of the tile phase takes at most: a 64-pixel tile's worth of
+/// pixels. Rayon splits a range only when a thread steals from it, so without a bound a thread
+/// runs its last quarter of the tiles alone while the other idles: on suzanne at 2 threads one
+/// thread was busy 2.4 ms of the tile phase and the other 1.1 ms. Tiny tiles are grouped so that
+/// the per-job cost stays small against the work.
+fn tiles_per_job(tile: u32) -> usize {
+    (4096 / (tile as usize * tile as usize)).max(1)
+}
+
 /// The tile phase's scratch, one per pool thread, kept across frames so a steady stream of
 /// frames allocates none. A thread holds its own slot's lock only while it runs one tile (which
 /// spawns no rayon work), so the lock is never contended nor re-entered.
@@ -471,6 +480,7 @@ impl Renderer {
             let workers = &self.workers;
             tiles
                 .into_par_iter()
+                .with_max_len(tiles_per_job(grid.tile))
                 .for_each(|tt| workers.with(size, |wk| run_tile(wk, tt, &ctx)));
             stats.tile_time = t3.elapsed();
             let load =
