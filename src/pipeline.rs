@@ -27,7 +27,7 @@ use crate::shade::{
     tile_depth_range, FrameLights, ShadeParams, TileColor, TileLights,
 };
 use crate::simd::{Level, F8};
-use crate::target::{split_target, Framebuffer, Target, TileTarget};
+use crate::target::{split_target, Framebuffer, Target, TileTarget, TileWindow};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
 use crate::vertex::{
     clip_of, transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE,
@@ -474,8 +474,7 @@ impl Renderer {
                 &shifts[..n_shifts],
                 &counters,
             );
-            let mut rows = split_target(&mut target, &grid);
-            let tiles = rows.tiles();
+            let tiles = split_target(&mut target, &grid)?;
             let size = grid.tile as usize;
             let workers = &self.workers;
             tiles
@@ -570,8 +569,7 @@ impl Renderer {
                 &shifts,
                 &counters,
             );
-            let mut rows = split_target(&mut target, &grid);
-            let tiles = rows.tiles();
+            let tiles = split_target(&mut target, &grid)?;
             let size = grid.tile as usize;
             let want_view = view_out.is_some();
             let views: Vec<Vec<f32>> = tiles
@@ -1173,7 +1171,7 @@ fn front_one(
 
 /// The tile phase of one tile: per sample position the opaque pass (deferred or forward) and
 /// the transparent pass, then the resolve.
-fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
+fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
     #[cfg(target_arch = "x86_64")]
     match c.level {
         // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
@@ -1193,7 +1191,7 @@ fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
 /// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
-unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
+unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
     run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
 }
 
@@ -1204,13 +1202,13 @@ unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx
 /// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
-unsafe fn run_tile_avx512(wk: &mut TileWorker, tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
+unsafe fn run_tile_avx512(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
     run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
 }
 
 /// [`run_tile`] in the lanes `F`.
 #[inline(always)]
-fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_, '_>, c: &TileCtx<'_>) {
+fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_>) {
     let tile = tt.index;
     let rect = c.grid.rect(tile);
     // Nothing binned here: the background, written straight to the target.
@@ -1219,11 +1217,11 @@ fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_, '_>, c: &TileCt
         .iter()
         .all(|ch| ch.bin(tile).is_empty() && ch.transparent_bin(tile).is_empty())
     {
-        for row in tt.color.iter_mut() {
+        for row in tt.color.rows() {
             row.fill(c.params.background);
         }
         if let Some(depth) = tt.depth.as_mut() {
-            for row in depth.iter_mut() {
+            for row in depth.rows() {
                 row.fill(c.far);
             }
         }
@@ -1300,7 +1298,7 @@ fn draw_tile<F: F8>(
     c: &TileCtx<'_>,
     tile: usize,
     rect: &TileRect,
-    target: Option<&mut [&mut [[u8; 4]]]>,
+    target: Option<&mut TileWindow<'_, [u8; 4]>>,
 ) -> bool {
     let rect = *rect;
     let transparent = c
@@ -1529,7 +1527,7 @@ fn deferred_shade<F: F8>(
     wk: &mut TileWorker,
     c: &TileCtx<'_>,
     tile: usize,
-    target: Option<&mut [&mut [[u8; 4]]]>,
+    target: Option<&mut TileWindow<'_, [u8; 4]>>,
 ) -> bool {
     let rect = c.grid.rect(tile);
     let size = c.grid.tile as usize;
@@ -1612,7 +1610,7 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
 /// background's by it.
 fn resolve(
     wk: &mut TileWorker,
-    tt: &mut TileTarget<'_, '_>,
+    tt: &mut TileTarget<'_>,
     c: &TileCtx<'_>,
     depth: Option<&[f32]>,
     coverage_alpha: bool,
@@ -1621,7 +1619,7 @@ fn resolve(
     let bg = c.params.background;
     let enc = c.params.encoding;
     let [r, g, b, a] = &wk.color.planes;
-    for (y, row) in tt.color.iter_mut().enumerate() {
+    for (y, row) in tt.color.rows().enumerate() {
         let o = y * size;
         match enc {
             // 8 pixels at a time: the vector form of `Encoding::encode` (`encode_linear8`).
@@ -1663,7 +1661,7 @@ fn resolve(
         }
     }
     if coverage_alpha && bg[3] != 255 {
-        for (y, row) in tt.color.iter_mut().enumerate() {
+        for (y, row) in tt.color.rows().enumerate() {
             for (x, px) in row.iter_mut().enumerate() {
                 let cov = a[y * size + x].clamp(0.0, 1.0);
                 if cov > 0.0 && cov < 1.0 {
@@ -1677,16 +1675,11 @@ fn resolve(
 
 /// The depth part of [`resolve`]: the tile's depth (or `depth`, if given) into the target's
 /// depth rows, if it has any.
-fn resolve_depth(
-    wk: &TileWorker,
-    tt: &mut TileTarget<'_, '_>,
-    c: &TileCtx<'_>,
-    depth: Option<&[f32]>,
-) {
+fn resolve_depth(wk: &TileWorker, tt: &mut TileTarget<'_>, c: &TileCtx<'_>, depth: Option<&[f32]>) {
     let size = c.grid.tile as usize;
     if let Some(out) = tt.depth.as_mut() {
         let tile_depth: &[f32] = depth.unwrap_or(bytemuck::cast_slice(&wk.raster.depth));
-        for (y, row) in out.iter_mut().enumerate() {
+        for (y, row) in out.rows().enumerate() {
             row.copy_from_slice(&tile_depth[y * size..y * size + row.len()]);
         }
     }

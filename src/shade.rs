@@ -17,6 +17,7 @@ use crate::gbuffer::{GBuffer, GBufferLayout, CACHE_SLOTS};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
+use crate::target::TileWindow;
 use crate::texture::{encode8, Encoding};
 use glam::{Mat4, Vec3};
 
@@ -518,7 +519,7 @@ impl<F: F8> GroupSink<F> for PlaneSink<'_> {
 
 /// Encoded into the tile's target rows.
 struct TargetSink<'a, 'b> {
-    rows: &'a mut [&'b mut [[u8; 4]]],
+    rows: &'a mut TileWindow<'b, [u8; 4]>,
     enc: Encoding,
     bg: [u8; 4],
 }
@@ -615,7 +616,7 @@ pub(crate) fn flat_tile_to_target<F: F8>(
     rect: &TileRect,
     raster: &TileRaster,
     tris: &FrameTris<'_>,
-    rows: &mut [&mut [[u8; 4]]],
+    rows: &mut TileWindow<'_, [u8; 4]>,
 ) {
     let bg = p.background;
     let mut cache = ColorCache {
@@ -627,7 +628,7 @@ pub(crate) fn flat_tile_to_target<F: F8>(
     };
     let gpr = raster.size() / crate::raster::LANES;
     let bg32 = u32::from_le_bytes(bg) as i32;
-    for (y, row) in rows.iter_mut().enumerate().take(rect.h as usize) {
+    for (y, row) in rows.rows().enumerate().take(rect.h as usize) {
         for gx in 0..(rect.w as usize).div_ceil(8) {
             let group = raster.vis[y * gpr + gx];
             let lanes = F::I::from_wide(group);
@@ -670,7 +671,7 @@ pub(crate) fn shade_tile_to_target<F: F8>(
     raster: &TileRaster,
     g: &GBuffer,
     size: usize,
-    rows: &mut [&mut [[u8; 4]]],
+    rows: &mut TileWindow<'_, [u8; 4]>,
 ) -> bool {
     if tl.total() != 0 || !p.specular_free {
         return false;

@@ -1,8 +1,8 @@
 //! Stage 7, resolve: finished tiles into the caller's framebuffer, and the framebuffer's file
 //! formats (PNG colour, raw little-endian f32 depth).
 //!
-//! The target is split into disjoint per-tile row slices up front, so tile workers write their
-//! pixels in parallel without locks and without `unsafe`.
+//! The target is split into disjoint per-tile windows up front, so tile workers write their
+//! pixels in parallel without locks; a window is a pointer and a stride (see [`TileWindow`]).
 
 use crate::binning::TileGrid;
 use crate::error::{invalid, Error, Result};
@@ -216,73 +216,223 @@ pub fn load_mask(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<bool>)> {
     Ok((w, h, img.pixels().map(|p| p.0[0] > 127).collect()))
 }
 
-/// One tile's rows of the target.
-pub struct TileTarget<'r, 'a> {
-    /// Tile index (row-major).
-    pub index: usize,
-    /// Colour rows of the tile's on-target pixels.
-    pub color: &'r mut [&'a mut [[u8; 4]]],
-    /// Depth rows, if the target has depth.
-    pub depth: Option<&'r mut [&'a mut [f32]]>,
+/// One tile's window of a target buffer: `height` rows of `width` pixels, `stride` apart,
+/// borrowed exclusively. [`split_target`] hands out one per tile; the windows of a target are
+/// disjoint, so each can go to a different thread like the `&mut [T]` it stands for.
+///
+/// A list of per-row slices would do the same without `unsafe`, but building it is serial
+/// work before the tile phase can start: 32,400 slices at 1920x1080 with 64-pixel tiles took
+/// 57 µs a frame, 5% of a 12-triangle scene's frame at 2 threads.
+pub struct TileWindow<'a, T> {
+    ptr: std::ptr::NonNull<T>,
+    width: usize,
+    height: usize,
+    stride: usize,
+    _borrow: std::marker::PhantomData<&'a mut [T]>,
 }
 
-/// Every tile's rows of a target, tile-major (`tile` slots per tile, the ones below the
-/// target's bottom empty): two flat lists for the whole frame instead of a list per tile.
-pub struct TileRows<'a> {
-    grid: TileGrid,
-    color: Vec<&'a mut [[u8; 4]]>,
-    depth: Option<Vec<&'a mut [f32]>>,
-}
+// SAFETY: a window is the only handle to its pixels for its lifetime `'a` (`split_target`
+// borrows the whole buffer mutably for `'a` and gives out disjoint windows), so sending one to
+// another thread is sending a `&'a mut` to those pixels, which `T: Send` allows.
+unsafe impl<T: Send> Send for TileWindow<'_, T> {}
 
-impl<'a> TileRows<'a> {
-    /// The tiles' targets, in tile order.
-    pub fn tiles(&mut self) -> Vec<TileTarget<'_, 'a>> {
-        let (ts, grid) = (self.grid.tile as usize, self.grid);
-        let rows_of = |index: usize| {
-            let ty = index / grid.tiles_x as usize;
-            (grid.height as usize - ty * ts).min(ts)
-        };
-        let mut depth = self.depth.as_mut().map(|d| d.chunks_mut(ts));
-        self.color
-            .chunks_mut(ts)
-            .enumerate()
-            .map(|(index, color)| {
-                let rows = rows_of(index);
-                TileTarget {
-                    index,
-                    color: &mut color[..rows],
-                    depth: depth
-                        .as_mut()
-                        .and_then(|d| d.next())
-                        .map(|d| &mut d[..rows]),
-                }
-            })
-            .collect()
+impl<'a, T> TileWindow<'a, T> {
+    /// Pixels per row.
+    pub fn width(&self) -> usize {
+        self.width
     }
-}
 
-fn split_rows<'a, T>(buf: &'a mut [T], grid: &TileGrid) -> Vec<&'a mut [T]> {
-    let (w, ts) = (grid.width as usize, grid.tile as usize);
-    let mut out: Vec<&'a mut [T]> = Vec::with_capacity(grid.count() * ts);
-    out.resize_with(grid.count() * ts, || &mut []);
-    for (y, row) in buf.chunks_mut(w).enumerate() {
-        let (ty, ry) = (y / ts, y % ts);
-        let mut rest = row;
-        for tx in 0..grid.tiles_x as usize {
-            let take = ts.min(rest.len());
-            let (head, tail) = rest.split_at_mut(take);
-            out[(ty * grid.tiles_x as usize + tx) * ts + ry] = head;
-            rest = tail;
+    /// Number of rows.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Row `y` of the window. Panics if `y >= height()`.
+    pub fn row(&mut self, y: usize) -> &mut [T] {
+        assert!(y < self.height, "row {y} of a {}-row tile", self.height);
+        // SAFETY: row `y < height` lies inside the buffer (checked when the window was made),
+        // belongs to no other window, and `&mut self` keeps this the only live borrow of it.
+        unsafe {
+            std::slice::from_raw_parts_mut(self.ptr.as_ptr().add(y * self.stride), self.width)
         }
     }
-    out
+
+    /// Row `y` of the window, or `None` past its last row.
+    pub fn get_mut(&mut self, y: usize) -> Option<&mut [T]> {
+        (y < self.height).then(|| self.row(y))
+    }
+
+    /// The rows, top to bottom.
+    pub fn rows(&mut self) -> impl Iterator<Item = &mut [T]> + '_ {
+        let (ptr, w, stride) = (self.ptr, self.width, self.stride);
+        // SAFETY: as in `row`; the rows are disjoint from each other, so handing out all of them
+        // at once (each once) under the one `&mut self` borrow aliases nothing.
+        (0..self.height).map(move |y| unsafe {
+            std::slice::from_raw_parts_mut(ptr.as_ptr().add(y * stride), w)
+        })
+    }
 }
 
-/// Splits a target into disjoint per-tile row slices.
-pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> TileRows<'a> {
-    TileRows {
-        grid: *grid,
-        color: split_rows(t.color, grid),
-        depth: t.depth.as_deref_mut().map(|d| split_rows(d, grid)),
+/// One tile's part of the target.
+pub struct TileTarget<'a> {
+    /// Tile index (row-major).
+    pub index: usize,
+    /// Colour: the tile's on-target pixels.
+    pub color: TileWindow<'a, [u8; 4]>,
+    /// Depth, if the target has depth.
+    pub depth: Option<TileWindow<'a, f32>>,
+}
+
+/// Tile `i`'s window of a `grid.width`-wide image starting at `base`.
+///
+/// # Safety
+/// `base` must point to at least `grid.width * grid.height` pixels, borrowed exclusively for
+/// `'a`, and `grid` must be [`TileGrid::new`]'s for that size; at most one window per tile may
+/// be live at a time.
+unsafe fn window<'a, T>(base: *mut T, grid: &TileGrid, i: usize) -> TileWindow<'a, T> {
+    let r = grid.rect(i);
+    let w = grid.width as usize;
+    TileWindow {
+        // SAFETY: `r` is the tile's rect inside the image (`x0 < width`, `y0 < height`), so the
+        // offset addresses a pixel of the buffer and the pointer is in bounds and not null. Its
+        // rows `y0 .. y0 + h` and columns `x0 .. x0 + w` lie in the buffer and in no other tile.
+        ptr: unsafe {
+            std::ptr::NonNull::new_unchecked(base.add(r.y0 as usize * w + r.x0 as usize))
+        },
+        width: r.w as usize,
+        height: r.h as usize,
+        stride: w,
+        _borrow: std::marker::PhantomData,
+    }
+}
+
+/// Splits a target into disjoint per-tile windows, in tile order. Fails when a buffer holds
+/// fewer than `width * height` pixels (a `Target` built by hand rather than by
+/// [`Target::new`]) or the grid is not the target's size.
+pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Result<Vec<TileTarget<'a>>> {
+    let n = t.width as usize * t.height as usize;
+    // Rebuilt rather than trusted: the windows' bounds come from the grid's rects.
+    if grid.tile == 0 || *grid != TileGrid::new(t.width, t.height, grid.tile) {
+        return Err(invalid!(
+            "tile grid {grid:?} does not divide a {}x{} target",
+            t.width,
+            t.height
+        ));
+    }
+    if t.color.len() < n || t.depth.as_ref().is_some_and(|d| d.len() < n) {
+        return Err(invalid!(
+            "target buffers hold {} colour and {:?} depth pixels, {}x{} needs {n}",
+            t.color.len(),
+            t.depth.as_ref().map(|d| d.len()),
+            t.width,
+            t.height
+        ));
+    }
+    let color = t.color.as_mut_ptr();
+    let depth = t.depth.as_deref_mut().map(|d| d.as_mut_ptr());
+    Ok((0..grid.count())
+        .map(|index| TileTarget {
+            index,
+            // SAFETY: both buffers hold `n` pixels and are borrowed mutably for `'a` through
+            // `t`; the grid was checked above; each tile index occurs once.
+            color: unsafe { window(color, grid, index) },
+            depth: depth.map(|d| unsafe { window(d, grid, index) }),
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_partition_the_target() {
+        for (w, h, tile) in [
+            (64, 64, 64),
+            (100, 37, 16),
+            (7, 130, 24),
+            (1, 1, 8),
+            (200, 9, 128),
+        ] {
+            let grid = TileGrid::new(w, h, tile);
+            let n = (w * h) as usize;
+            let mut color = vec![[0u8; 4]; n];
+            let mut depth = vec![-1.0f32; n];
+            let mut t = Target::new(w, h, &mut color, Some(&mut depth)).unwrap();
+            let mut tiles = split_target(&mut t, &grid).unwrap();
+            assert_eq!(tiles.len(), grid.count());
+            for tt in tiles.iter_mut() {
+                let r = grid.rect(tt.index);
+                assert_eq!(
+                    (tt.color.width(), tt.color.height()),
+                    (r.w as usize, r.h as usize)
+                );
+                assert!(tt.color.get_mut(r.h as usize).is_none());
+                let id = tt.index as u32 + 1;
+                for (y, row) in tt.color.rows().enumerate() {
+                    for (x, p) in row.iter_mut().enumerate() {
+                        // Several writes per pixel would leave a sum, not the id.
+                        let v = u32::from_le_bytes(*p) + id;
+                        *p = v.to_le_bytes();
+                        assert!(x < r.w as usize && y < r.h as usize);
+                    }
+                }
+                let d = tt.depth.as_mut().unwrap();
+                for y in 0..d.height() {
+                    d.row(y).fill(tt.index as f32);
+                }
+            }
+            drop(tiles);
+            for y in 0..h as usize {
+                for x in 0..w as usize {
+                    let tile = (y / tile as usize) * grid.tiles_x as usize + x / tile as usize;
+                    let i = y * w as usize + x;
+                    assert_eq!(
+                        u32::from_le_bytes(color[i]),
+                        tile as u32 + 1,
+                        "{w}x{h}/{tile} ({x}, {y})"
+                    );
+                    assert_eq!(depth[i], tile as f32);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn split_target_checks_the_grid_and_the_buffers() {
+        let mut color = vec![[0u8; 4]; 40 * 30];
+        let mut t = Target::new(40, 30, &mut color, None).unwrap();
+        assert!(split_target(&mut t, &TileGrid::new(40, 31, 8)).is_err());
+        let mut wide = TileGrid::new(40, 30, 8);
+        wide.tiles_x += 1;
+        assert!(
+            split_target(&mut t, &wide).is_err(),
+            "a tile past the right edge"
+        );
+        let zero = TileGrid {
+            tile: 0,
+            ..TileGrid::new(40, 30, 8)
+        };
+        assert!(split_target(&mut t, &zero).is_err());
+        assert_eq!(
+            split_target(&mut t, &TileGrid::new(40, 30, 8))
+                .unwrap()
+                .len(),
+            20
+        );
+        t.height = 31;
+        assert!(
+            split_target(&mut t, &TileGrid::new(40, 31, 8)).is_err(),
+            "short colour"
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "row 8 of a 8-row tile")]
+    fn a_row_past_the_window_panics() {
+        let mut color = vec![[0u8; 4]; 16 * 16];
+        let mut t = Target::new(16, 16, &mut color, None).unwrap();
+        let mut tiles = split_target(&mut t, &TileGrid::new(16, 16, 8)).unwrap();
+        tiles[3].color.row(8);
     }
 }

@@ -60,10 +60,10 @@ fn warm_frames_allocate_only_the_target_lists() {
                 r.render(scene, &cam, &mut fb).unwrap();
             }
             let per_frame = (ALLOCATIONS.load(Ordering::Relaxed) - before) as f64 / 3.0;
-            // Colour rows, depth rows, the tile list. With several threads rayon's
+            // The tile list (each tile's colour and depth window). With several threads rayon's
             // work-stealing deques may also grow now and then, depending on the schedule (seen:
             // up to 6 per frame on a loaded machine); one list per tile would be 500 and more.
-            let allowed = if threads == 1 { 3.0 } else { 16.0 };
+            let allowed = if threads == 1 { 1.0 } else { 16.0 };
             assert!(
                 per_frame <= allowed,
                 "{threads} threads, {shading:?}, {samples} samples: {per_frame} allocations per frame"

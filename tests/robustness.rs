@@ -57,6 +57,60 @@ fn target_sizes_are_checked_before_allocating() {
 }
 
 #[test]
+fn hand_built_targets_with_short_buffers_are_errors() {
+    // `Target`'s fields are public, so a caller can skip `Target::new`'s checks; the tile
+    // windows index the buffers by the stated size, so rendering must refuse them.
+    let mut r = Renderer::new(RenderOptions::default()).unwrap();
+    let (scene, camera) = (tri(), cam());
+    for raytrace in [false, true] {
+        let bvh = tegula::Bvh::build(&scene);
+        let mut render = |t: Target<'_>| {
+            if raytrace {
+                r.raytrace_into(&scene, &bvh, &camera, t)
+            } else {
+                r.render_into(&scene, &camera, t)
+            }
+        };
+        let mut color = vec![[7u8; 4]; 100 * 60 - 1];
+        let short_color = Target {
+            width: 100,
+            height: 60,
+            color: &mut color,
+            depth: None,
+        };
+        assert!(matches!(
+            render(short_color),
+            Err(Error::InvalidParameter(_))
+        ));
+        assert!(color.iter().all(|&p| p == [7; 4]), "nothing written");
+        let mut color = vec![[7u8; 4]; 100 * 60];
+        let mut depth = vec![2.0f32; 100 * 59];
+        let short_depth = Target {
+            width: 100,
+            height: 60,
+            color: &mut color,
+            depth: Some(&mut depth),
+        };
+        assert!(matches!(
+            render(short_depth),
+            Err(Error::InvalidParameter(_))
+        ));
+        assert!(depth.iter().all(|&d| d == 2.0), "nothing written");
+        // A longer buffer than needed is drawn into its first `width * height` pixels only.
+        let mut color = vec![[7u8; 4]; 100 * 60 + 5];
+        let long = Target {
+            width: 100,
+            height: 60,
+            color: &mut color,
+            depth: None,
+        };
+        render(long).unwrap();
+        assert!(color[..6000].iter().any(|&p| p != [7; 4]), "drawn");
+        assert!(color[6000..].iter().all(|&p| p == [7; 4]), "tail untouched");
+    }
+}
+
+#[test]
 fn tile_sizes_and_threads_are_checked() {
     for tile in [0, 4, 12, 136, 256, u32::MAX] {
         let r = Renderer::new(RenderOptions {
