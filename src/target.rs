@@ -310,7 +310,9 @@ unsafe fn window<'a, T>(base: *mut T, grid: &TileGrid, i: usize) -> TileWindow<'
 /// fewer than `width * height` pixels (a `Target` built by hand rather than by
 /// [`Target::new`]) or the grid is not the target's size.
 pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Result<Vec<TileTarget<'a>>> {
-    let n = t.width as usize * t.height as usize;
+    let Some(n) = (t.width as usize).checked_mul(t.height as usize) else {
+        return Err(invalid!("target size {}x{} overflows", t.width, t.height));
+    };
     // Rebuilt rather than trusted: the windows' bounds come from the grid's rects.
     if grid.tile == 0 || *grid != TileGrid::new(t.width, t.height, grid.tile) {
         return Err(invalid!(
