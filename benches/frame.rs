@@ -30,7 +30,7 @@ fn frame(c: &mut Criterion) {
     let mut fb = Framebuffer::new(1920, 1080, true).unwrap();
     for tile in [16, 32, 64, 128] {
         let mut r = Renderer::new(RenderOptions {
-            tile_size: tile,
+            tile_size: Some(tile),
             ..RenderOptions::default()
         })
         .unwrap();

@@ -41,7 +41,7 @@ fn spec_camera(s: &Scene) -> Camera {
 fn renderer(threads: usize, tile: u32) -> Renderer {
     Renderer::new(RenderOptions {
         threads,
-        tile_size: tile,
+        tile_size: Some(tile),
         ..RenderOptions::default()
     })
     .unwrap()

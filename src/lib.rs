@@ -72,7 +72,7 @@ pub use camera::Camera;
 pub use error::{Error, Result};
 pub use glam;
 pub use obj::{load_obj, LoadOptions, Loaded};
-pub use pipeline::{FrameStats, RenderOptions, Renderer};
+pub use pipeline::{auto_tile_size, FrameStats, RenderOptions, Renderer};
 pub use raycast::Bvh;
 pub use scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
 pub use target::{Framebuffer, Target};

@@ -29,8 +29,15 @@ pub const MAX_TARGET_DIM: u32 = GUARD_BAND_PX as u32;
 pub const MIN_TILE_SIZE: u32 = 8;
 /// Largest supported tile edge in pixels (bounds the 32-bit edge stepping, see above).
 pub const MAX_TILE_SIZE: u32 = 128;
-/// Default tile edge in pixels, chosen by the tile-size sweep in `benches/` (see README).
+/// Tile edge in pixels that the automatic choice ([`crate::RenderOptions::tile_size`] `None`)
+/// takes for scenes with many triangles per tile, chosen by the tile-size sweeps (see README).
 pub const DEFAULT_TILE_SIZE: u32 = 64;
+/// Tile edge the automatic choice takes for sparse scenes: its tile's buffers stay in the
+/// first-level cache, and more of the background goes through the plain fill.
+pub const SPARSE_TILE_SIZE: u32 = 32;
+/// Below this many triangles per [`SPARSE_TILE_SIZE`] tile of the target the automatic choice
+/// takes the sparse tile (measured crossover, see README).
+pub const SPARSE_TRIANGLES_PER_TILE: usize = 4;
 
 /// A triangle clipped against the six planes (near, far, four guard-band sides) is a convex
 /// polygon of at most 3 + 6 = 9 vertices, which becomes a fan of at most 7 triangles.

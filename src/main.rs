@@ -127,9 +127,10 @@ struct Common {
     /// Worker threads (0 = one per CPU).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Tile edge in pixels (multiple of 8, 8..=128).
-    #[arg(long, default_value_t = tegula::limits::DEFAULT_TILE_SIZE)]
-    tile: u32,
+    /// Tile edge in pixels (multiple of 8, 8..=128), or `auto`: 32 for scenes with fewer
+    /// than 4 triangles per 32-pixel tile, else 64. Never changes the image.
+    #[arg(long, default_value = "auto", value_parser = parse_tile)]
+    tile: TileArg,
     /// Drop back faces (clockwise on screen).
     #[arg(long)]
     cull_back_faces: bool,
@@ -270,6 +271,20 @@ struct BenchArgs {
     common: Common,
 }
 
+/// `--tile`: a size, or `auto` (`None`). A newtype, since clap reads an `Option` field as an
+/// optional argument of the inner type.
+#[derive(Clone, Copy, Debug)]
+struct TileArg(Option<u32>);
+
+fn parse_tile(s: &str) -> Result<TileArg, String> {
+    if s == "auto" {
+        return Ok(TileArg(None));
+    }
+    s.parse()
+        .map(|t| TileArg(Some(t)))
+        .map_err(|_| format!("tile size `{s}`: use a number of pixels or `auto`"))
+}
+
 fn parse_depth(s: &str) -> Result<tegula::DepthFormat, String> {
     tegula::DepthFormat::parse(s)
         .ok_or_else(|| format!("depth format `{s}`: use d16, d24, d32f or d32f-rev"))
@@ -324,7 +339,7 @@ fn main() -> ExitCode {
 fn options(c: &Common, encoding: Encoding) -> RenderOptions {
     RenderOptions {
         threads: c.threads,
-        tile_size: c.tile,
+        tile_size: c.tile.0,
         cull_back_faces: c.cull_back_faces,
         encoding,
         shading: match c.shading {
@@ -547,6 +562,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
     }
     let min = times.iter().cloned().fold(f64::INFINITY, f64::min);
     let med = median(times.clone());
+    let tile = stats.last().map_or(0, |s| s.tile_size);
     let stage = |f: &dyn Fn(&tegula::FrameStats) -> std::time::Duration| {
         median(stats.iter().map(|s| f(s).as_secs_f64() * 1e3).collect())
     };
@@ -557,7 +573,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         fb.width,
         fb.height,
         r.r.threads(),
-        a.common.tile,
+        tile,
         a.frames
     );
     let renderer = if r.bvh.is_some() {
@@ -572,7 +588,7 @@ fn bench(a: BenchArgs) -> tegula::Result<()> {
         a.frames,
         tris as f64 / med / 1e3,
         r.r.threads(),
-        a.common.tile,
+        tile,
         stage(&|s| s.vertex_time),
         stage(&|s| s.front_time),
         stage(&|s| s.light_time),
@@ -814,7 +830,7 @@ fn knob_settings(textured: bool) -> Vec<(String, RenderOptions)> {
     });
     add("shading forward", &|o| o.shading = Shading::Forward);
     for t in [16, 32, 128] {
-        add(&format!("tile {t}"), &|o| o.tile_size = t);
+        add(&format!("tile {t}"), &|o| o.tile_size = Some(t));
     }
     if textured {
         add("filter nearest", &|o| o.filter = tegula::Filter::Nearest);

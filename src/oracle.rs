@@ -302,7 +302,7 @@ fn renderer(threads: usize, tile: u32, simd: Simd) -> &'static Mutex<Renderer> {
                 for simd in Simd::ALL {
                     let r = Renderer::new(RenderOptions {
                         threads: th,
-                        tile_size: t,
+                        tile_size: Some(t),
                         simd,
                         ..RenderOptions::default()
                     })

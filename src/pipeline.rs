@@ -40,8 +40,9 @@ use std::time::{Duration, Instant};
 pub struct RenderOptions {
     /// Worker threads; 0 = one per CPU.
     pub threads: usize,
-    /// Tile edge in pixels: a multiple of 8 in 8..=128.
-    pub tile_size: u32,
+    /// Tile edge in pixels, a multiple of 8 in 8..=128; `None` (the default) chooses per
+    /// frame with [`auto_tile_size`]. Never changes the image.
+    pub tile_size: Option<u32>,
     /// Drop triangles that are clockwise on screen (off by default).
     pub cull_back_faces: bool,
     /// How shaded colour becomes bytes.
@@ -99,7 +100,7 @@ impl Default for RenderOptions {
     fn default() -> Self {
         RenderOptions {
             threads: 0,
-            tile_size: limits::DEFAULT_TILE_SIZE,
+            tile_size: None,
             cull_back_faces: false,
             encoding: Encoding::Linear,
             background: [0, 0, 0, 255],
@@ -116,16 +117,44 @@ impl Default for RenderOptions {
     }
 }
 
+/// The tile edge for a frame of `triangles` input triangles at `width x height` when
+/// [`RenderOptions::tile_size`] is `None`: [`limits::SPARSE_TILE_SIZE`] (32) while there are
+/// fewer than [`limits::SPARSE_TRIANGLES_PER_TILE`] (4) triangles per 32-pixel tile, else
+/// [`limits::DEFAULT_TILE_SIZE`] (64).
+///
+/// With few triangles the set-up and binning cost little whatever the tile size, so smaller
+/// tiles win: their buffers stay in the first-level cache and more of the background is
+/// filled without being rasterized (transparency_d_tr at 1080p, 2 threads, 1.01 -> 0.77 ms).
+/// With many, each triangle straddles more tiles and is set up once per tile
+/// (stanford_bunny 5.53 -> 5.99 ms at 32). The image is the same either way.
+pub fn auto_tile_size(triangles: usize, width: u32, height: u32) -> u32 {
+    let s = limits::SPARSE_TILE_SIZE;
+    let tiles = width.div_ceil(s) as usize * height.div_ceil(s) as usize;
+    if triangles < tiles.saturating_mul(limits::SPARSE_TRIANGLES_PER_TILE) {
+        s
+    } else {
+        limits::DEFAULT_TILE_SIZE
+    }
+}
+
 impl RenderOptions {
+    /// The tile edge for a frame of `triangles` triangles at `width x height`: the fixed
+    /// [`RenderOptions::tile_size`], or [`auto_tile_size`]'s choice.
+    pub fn tile_for(&self, triangles: usize, width: u32, height: u32) -> u32 {
+        self.tile_size
+            .unwrap_or_else(|| auto_tile_size(triangles, width, height))
+    }
+
     /// Checks every field against its documented range.
     pub fn validate(&self) -> Result<()> {
-        let t = self.tile_size;
-        if !(limits::MIN_TILE_SIZE..=limits::MAX_TILE_SIZE).contains(&t) || t % 8 != 0 {
-            return Err(invalid!(
-                "tile size {t} is not supported: use a multiple of 8 from {} to {}",
-                limits::MIN_TILE_SIZE,
-                limits::MAX_TILE_SIZE
-            ));
+        if let Some(t) = self.tile_size {
+            if !(limits::MIN_TILE_SIZE..=limits::MAX_TILE_SIZE).contains(&t) || t % 8 != 0 {
+                return Err(invalid!(
+                    "tile size {t} is not supported: use a multiple of 8 from {} to {}",
+                    limits::MIN_TILE_SIZE,
+                    limits::MAX_TILE_SIZE
+                ));
+            }
         }
         if !(4..=limits::SUBPIXEL_BITS).contains(&self.subpixel_bits) {
             return Err(invalid!(
@@ -180,6 +209,8 @@ pub struct FrameStats {
     pub front: FrontStats,
     /// Tiles in the grid.
     pub tiles: usize,
+    /// Tile edge in pixels this frame used (see [`RenderOptions::tile_size`]).
+    pub tile_size: u32,
     /// G-buffer bytes per pixel of this frame's layout.
     pub gbuffer_bytes_per_pixel: usize,
     /// Point lights binned to tiles, summed over tiles.
@@ -549,7 +580,7 @@ impl Renderer {
             ));
         }
         let layout = GBufferLayout::for_scene(scene);
-        let grid = TileGrid::new(w, h, self.opts.tile_size);
+        let grid = TileGrid::new(w, h, self.opts.tile_for(scene.triangles.len(), w, h));
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
@@ -734,10 +765,11 @@ impl Renderer {
         camera.validate()?;
         validate_cheap(scene)?;
         let vp = self.opts.viewport(w, h, camera);
-        let grid = TileGrid::new(w, h, self.opts.tile_size);
+        let grid = TileGrid::new(w, h, self.opts.tile_for(scene.triangles.len(), w, h));
         let m = camera.eye_relative_clip(w as f32 / h as f32);
         let mut stats = FrameStats {
             tiles: grid.count(),
+            tile_size: grid.tile,
             ..FrameStats::default()
         };
         let t0 = Instant::now();
@@ -1785,6 +1817,25 @@ mod tests {
     use crate::scene::Material;
     use crate::simd::Simd;
     use glam::Vec3;
+
+    #[test]
+    fn automatic_tile_size_switches_at_four_triangles_per_32_pixel_tile() {
+        // 1920 x 1080: 60 x 34 = 2,040 tiles of 32 pixels.
+        assert_eq!(auto_tile_size(0, 1920, 1080), 32);
+        assert_eq!(auto_tile_size(8_159, 1920, 1080), 32);
+        assert_eq!(auto_tile_size(8_160, 1920, 1080), 64);
+        assert_eq!(auto_tile_size(1_000_000, 1920, 1080), 64);
+        // Partial tiles count as tiles; one 8 x 8 target is one tile.
+        assert_eq!(auto_tile_size(3, 8, 8), 32);
+        assert_eq!(auto_tile_size(4, 8, 8), 64);
+        assert_eq!(auto_tile_size(usize::MAX, 8192, 8192), 64);
+        let fixed = RenderOptions {
+            tile_size: Some(16),
+            ..RenderOptions::default()
+        };
+        assert_eq!(fixed.tile_for(0, 1920, 1080), 16);
+        assert_eq!(RenderOptions::default().tile_for(8_160, 1920, 1080), 64);
+    }
 
     /// Triangles of every kind the front end tells apart, shuffled, so that batches of eight
     /// mix them: sub-pixel, small, large (beyond `classify8`'s bounds), degenerate, crossing

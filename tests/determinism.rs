@@ -37,3 +37,37 @@ fn textured_scene_with_point_lights_is_byte_identical() {
         .scene;
     check(&s, &spec_camera(&s), 256, 256);
 }
+
+#[test]
+fn the_automatic_tile_size_picks_by_density_and_draws_the_same_bytes() {
+    use tegula::{Encoding, Framebuffer, RenderOptions, Renderer};
+    // 331 x 197 has 11 x 7 = 77 tiles of 32 pixels: the teapot (6,320 triangles) is dense, a
+    // 12-triangle cube sparse.
+    let (w, h) = (331, 197);
+    let mut picked = Vec::new();
+    for rel in ["teapot/teapot.obj", "cube/cube.obj"] {
+        let s = load_spec(&find_model(rel).expect("committed model"));
+        let cam = spec_camera(&s);
+        let mut r = Renderer::new(RenderOptions {
+            threads: 2,
+            encoding: Encoding::Linear,
+            ..RenderOptions::default()
+        })
+        .unwrap();
+        let mut fb = Framebuffer::new(w, h, true).unwrap();
+        let stats = r.render(&s, &cam, &mut fb).unwrap();
+        assert_eq!(
+            stats.tile_size,
+            tegula::auto_tile_size(s.triangles.len(), w, h)
+        );
+        picked.push(stats.tile_size);
+        for tile in [32, 64] {
+            let fixed = render(&s, &cam, w, h, 1, tile);
+            assert!(
+                fb.color == fixed.color && fb.depth == fixed.depth,
+                "{rel}: auto vs {tile}"
+            );
+        }
+    }
+    assert_eq!(picked, [64, 32], "dense then sparse");
+}

@@ -220,7 +220,7 @@ fn mip_rendering_is_deterministic_across_threads_and_tiles() {
         for (threads, tile) in [(2, 64), (2, 16), (1, 32)] {
             let o = RenderOptions {
                 threads,
-                tile_size: tile,
+                tile_size: Some(tile),
                 ..opts(Filter::Mip)
             };
             let other = render_with(s, cam, 256, 192, o);

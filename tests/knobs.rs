@@ -127,7 +127,7 @@ fn multisampled_images_do_not_depend_on_threads_tiles_or_shading() {
             120,
             RenderOptions {
                 threads,
-                tile_size: tile,
+                tile_size: Some(tile),
                 shading,
                 ..o.clone()
             },

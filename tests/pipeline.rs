@@ -19,7 +19,7 @@ fn cam(eye: Vec3, target: Vec3, near: f32, far: f32) -> Camera {
 
 fn counts(scene: &Scene, c: &Camera, w: u32, h: u32, tile: u32) -> Vec<u32> {
     let mut r = Renderer::new(RenderOptions {
-        tile_size: tile,
+        tile_size: Some(tile),
         threads: 2,
         ..RenderOptions::default()
     })
@@ -282,7 +282,7 @@ fn triangles_behind_a_tiles_depth_bound_are_skipped_and_the_image_is_unchanged()
                 for threads in [1, 2] {
                     let o = RenderOptions {
                         threads,
-                        tile_size: 32,
+                        tile_size: Some(32),
                         depth,
                         shading,
                         ..RenderOptions::default()

@@ -114,7 +114,7 @@ fn hand_built_targets_with_short_buffers_are_errors() {
 fn tile_sizes_and_threads_are_checked() {
     for tile in [0, 4, 12, 136, 256, u32::MAX] {
         let r = Renderer::new(RenderOptions {
-            tile_size: tile,
+            tile_size: Some(tile),
             ..RenderOptions::default()
         });
         assert!(matches!(r, Err(Error::InvalidParameter(_))), "tile {tile}");
@@ -126,7 +126,7 @@ fn tile_sizes_and_threads_are_checked() {
     .is_err());
     for tile in [8, 16, 24, 64, 120, 128] {
         assert!(Renderer::new(RenderOptions {
-            tile_size: tile,
+            tile_size: Some(tile),
             ..RenderOptions::default()
         })
         .is_ok());

@@ -71,7 +71,7 @@ fn light_culling_never_drops_a_light_that_reaches_a_pixel() {
         for (cluster, tile) in [(true, 64), (false, 64), (true, 16)] {
             let o = RenderOptions {
                 cluster_lights: cluster,
-                tile_size: tile,
+                tile_size: Some(tile),
                 ..opts(Shading::Deferred)
             };
             let culled = render_with(&s, &cam, 320, 200, o);
@@ -202,7 +202,7 @@ fn no_double_blending_on_shared_edges() {
             160,
             120,
             RenderOptions {
-                tile_size: tile,
+                tile_size: Some(tile),
                 ..opts(Shading::Deferred)
             },
         );
@@ -259,7 +259,7 @@ fn transparency_is_deterministic_across_threads_and_tiles() {
                 150,
                 RenderOptions {
                     threads,
-                    tile_size: tile,
+                    tile_size: Some(tile),
                     ..opts(shading)
                 },
             );

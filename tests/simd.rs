@@ -56,7 +56,7 @@ fn every_simd_level_renders_the_same_bytes() {
             "sRGB, 16 px tiles",
             RenderOptions {
                 encoding: Encoding::Srgb,
-                tile_size: 16,
+                tile_size: Some(16),
                 ..base.clone()
             },
         ),

@@ -43,7 +43,7 @@ pub fn spec_camera(s: &Scene) -> Camera {
 pub fn render(s: &Scene, cam: &Camera, w: u32, h: u32, threads: usize, tile: u32) -> Framebuffer {
     let o = RenderOptions {
         threads,
-        tile_size: tile,
+        tile_size: Some(tile),
         encoding: Encoding::Linear,
         ..RenderOptions::default()
     };
