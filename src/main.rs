@@ -829,7 +829,7 @@ fn knob_settings(textured: bool) -> Vec<(String, RenderOptions)> {
         o.subpixel_bits = 4
     });
     add("shading forward", &|o| o.shading = Shading::Forward);
-    for t in [16, 32, 128] {
+    for t in [16, 32, 64, 128] {
         add(&format!("tile {t}"), &|o| o.tile_size = Some(t));
     }
     if textured {
