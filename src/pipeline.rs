@@ -254,11 +254,20 @@ fn tiles_per_job(tile: u32) -> usize {
 }
 
 /// The tile phase's scratch, one per pool thread, kept across frames so a steady stream of
-/// frames allocates none. A thread holds its own slot's lock only while it runs one tile (which
-/// spawns no rayon work), so the lock is never contended nor re-entered.
+/// frames allocates none. A thread holds its own slot's lock while it runs one rayon job of
+/// tiles (which spawns no rayon work), so the lock is never contended nor re-entered.
+///
+/// Locked once per job rather than per tile: the unlock is a full fence that waits for the
+/// tile's stores to the target to drain, where they could otherwise overlap the next tile's
+/// work (`perf` put 15% of transparency_d_tr's samples on the instruction after it). A small
+/// gain: medians of 7 paired ratios, 2 threads, 0.91–1.02 in two runs (spider, cube,
+/// transparency_d_tr, suzanne, teapot), one thread 0.96–1.01.
 struct Workers {
     slots: Vec<std::sync::Mutex<Option<TileWorker>>>,
 }
+
+/// A pool thread's locked worker slot.
+type WorkerSlot<'a> = std::sync::MutexGuard<'a, Option<TileWorker>>;
 
 impl Workers {
     fn new(threads: usize) -> Workers {
@@ -269,17 +278,20 @@ impl Workers {
         }
     }
 
-    /// Runs `f` with the calling pool thread's worker, sized for tiles of `size` pixels.
-    fn with<R>(&self, size: usize, f: impl FnOnce(&mut TileWorker) -> R) -> R {
+    /// The calling pool thread's slot, locked.
+    fn lock(&self) -> WorkerSlot<'_> {
         let i = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
         // A panic in another frame cannot leave a worker half-valid: every tile starts by
         // clearing what it uses, so a poisoned lock's worker is still good.
-        let mut slot = self.slots[i].lock().unwrap_or_else(|e| e.into_inner());
-        let wk = match slot.as_mut() {
-            Some(wk) if wk.raster.size() == size => wk,
-            _ => slot.insert(TileWorker::new(size)),
-        };
-        f(wk)
+        self.slots[i].lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The slot's worker, sized for tiles of `size` pixels.
+    fn worker<'s>(slot: &'s mut WorkerSlot<'_>, size: usize) -> &'s mut TileWorker {
+        if slot.as_ref().is_none_or(|wk| wk.raster.size() != size) {
+            **slot = Some(TileWorker::new(size));
+        }
+        slot.as_mut().expect("filled above")
     }
 }
 
@@ -511,7 +523,10 @@ impl Renderer {
             tiles
                 .into_par_iter()
                 .with_max_len(tiles_per_job(grid.tile))
-                .for_each(|tt| workers.with(size, |wk| run_tile(wk, tt, &ctx)));
+                .for_each_init(
+                    || workers.lock(),
+                    |slot, tt| run_tile(Workers::worker(slot, size), tt, &ctx),
+                );
             stats.tile_time = t3.elapsed();
             let load =
                 |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
