@@ -262,18 +262,21 @@ fn tiles_per_job(tile: u32) -> usize {
 /// work (`perf` put 15% of transparency_d_tr's samples on the instruction after it). A small
 /// gain: medians of 7 paired ratios, 2 threads, 0.91–1.02 in two runs (spider, cube,
 /// transparency_d_tr, suzanne, teapot), one thread 0.96–1.01.
+///
+/// A slot keeps workers for two tile sizes, so frames that alternate between the automatic
+/// choice's two sizes (a sparse and a dense scene on one renderer) allocate none either.
 struct Workers {
-    slots: Vec<std::sync::Mutex<Option<TileWorker>>>,
+    slots: Vec<std::sync::Mutex<[Option<TileWorker>; 2]>>,
 }
 
 /// A pool thread's locked worker slot.
-type WorkerSlot<'a> = std::sync::MutexGuard<'a, Option<TileWorker>>;
+type WorkerSlot<'a> = std::sync::MutexGuard<'a, [Option<TileWorker>; 2]>;
 
 impl Workers {
     fn new(threads: usize) -> Workers {
         Workers {
             slots: (0..threads.max(1))
-                .map(|_| std::sync::Mutex::new(None))
+                .map(|_| std::sync::Mutex::new([None, None]))
                 .collect(),
         }
     }
@@ -286,12 +289,19 @@ impl Workers {
         self.slots[i].lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The slot's worker, sized for tiles of `size` pixels.
+    /// The slot's worker for tiles of `size` pixels; a third size replaces the one used
+    /// longest ago.
     fn worker<'s>(slot: &'s mut WorkerSlot<'_>, size: usize) -> &'s mut TileWorker {
-        if slot.as_ref().is_none_or(|wk| wk.raster.size() != size) {
-            **slot = Some(TileWorker::new(size));
+        let fits = |w: &Option<TileWorker>| w.as_ref().is_some_and(|wk| wk.raster.size() == size);
+        if !fits(&slot[0]) {
+            // The previous size moves to the back; the one before it is dropped if it is
+            // not the size wanted either.
+            slot.swap(0, 1);
+            if !fits(&slot[0]) {
+                slot[0] = Some(TileWorker::new(size));
+            }
         }
-        slot.as_mut().expect("filled above")
+        slot[0].as_mut().expect("filled above")
     }
 }
 

@@ -30,8 +30,12 @@ mod support;
 use tegula::pipeline::Shading;
 use tegula::{Framebuffer, RenderOptions, Renderer};
 
+/// The allocation counter is global: tests that read it run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn warm_frames_allocate_only_the_target_lists() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let scenes = [
         support::load_spec(&support::find_model("spot/cow.obj").unwrap()),
         tegula::demo::demo_scene().0,
@@ -70,4 +74,38 @@ fn warm_frames_allocate_only_the_target_lists() {
             );
         }
     }
+}
+
+#[test]
+fn alternating_sparse_and_dense_scenes_allocate_no_tile_buffers() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // The automatic tile size picks 32 for the sparse cube and 64 for the dense teapot at this
+    // size; a renderer that alternates between them keeps a worker for each.
+    let sparse = support::load_spec(&support::find_model("cube/cube.obj").unwrap());
+    let dense = support::load_spec(&support::find_model("teapot/teapot.obj").unwrap());
+    let (w, h) = (320, 180);
+    assert_ne!(
+        tegula::auto_tile_size(sparse.triangles.len(), w, h),
+        tegula::auto_tile_size(dense.triangles.len(), w, h)
+    );
+    let cams = [support::spec_camera(&sparse), support::spec_camera(&dense)];
+    let mut r = Renderer::new(RenderOptions {
+        threads: 1,
+        ..RenderOptions::default()
+    })
+    .unwrap();
+    let mut fb = Framebuffer::new(w, h, false).unwrap();
+    let frame = |r: &mut Renderer, fb: &mut Framebuffer| {
+        r.render(&sparse, &cams[0], fb).unwrap();
+        r.render(&dense, &cams[1], fb).unwrap();
+    };
+    for _ in 0..2 {
+        frame(&mut r, &mut fb);
+    }
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for _ in 0..3 {
+        frame(&mut r, &mut fb);
+    }
+    let per_frame = (ALLOCATIONS.load(Ordering::Relaxed) - before) as f64 / 6.0;
+    assert!(per_frame <= 1.0, "{per_frame} allocations per frame");
 }
