@@ -11,7 +11,7 @@ use crate::limits::CHUNK_LOCAL_BITS;
 use crate::raster::{NothingHidden, Occlusion};
 use crate::scene::Scene;
 use crate::setup::{
-    attr_from_corners, classify_binned, raster_setup, SetupVertex, TriAttr, TriSetup,
+    attr_from_corners, classify_binned, raster_setup, source_corners, TriAttr, TriSetup,
 };
 use crate::vertex::{Vertices, Viewport};
 
@@ -342,23 +342,6 @@ impl<'a> FrameTris<'a> {
         Some((self.shift_setup(t), self.shift_attr(a)))
     }
 
-    /// The snapped corners of source triangle `t` (written out, not `[0, 1, 2].map`: that
-    /// stayed a call per triangle in the tile phase).
-    #[inline(always)]
-    fn corners(&self, t: &[u32; 3]) -> Option<[SetupVertex; 3]> {
-        let s = &self.verts.screen;
-        let (a, b, c) = (
-            s.get(t[0] as usize)?,
-            s.get(t[1] as usize)?,
-            s.get(t[2] as usize)?,
-        );
-        Some([
-            SetupVertex::original(*a, 0),
-            SetupVertex::original(*b, 1),
-            SetupVertex::original(*c, 2),
-        ])
-    }
-
     /// The raster set-up and visibility id of bin entry `r` of chunk `chunk`.
     #[inline(always)]
     pub fn setup(&self, chunk: usize, r: TriRef) -> Option<(TriSetup, u32)> {
@@ -383,7 +366,7 @@ impl<'a> FrameTris<'a> {
             Some((self.shift_setup(t), stored_id(chunk, local)))
         } else {
             let t = self.scene.triangles.get(r as usize)?;
-            let sv = self.corners(t)?;
+            let sv = source_corners(&self.verts.screen, t)?;
             let zmin = sv[0].s.z.min(sv[1].s.z).min(sv[2].s.z);
             if bound.hides(zmin) {
                 return None;
@@ -426,7 +409,7 @@ impl<'a> FrameTris<'a> {
             Some(self.shift_attr(a))
         } else {
             let t = self.scene.triangles.get(id as usize)?;
-            let sv = self.corners(t)?;
+            let sv = source_corners(&self.verts.screen, t)?;
             attr_from_corners(sv, &self.vp, id).map(|a| self.shift_attr(a))
         }
     }

@@ -19,8 +19,9 @@ use crate::raster::{count_coverage, mark_partial, AlphaTest, DepthBound, TileRas
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
-    classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_triangle, Corners8,
-    Rejected, SetupVertex, TriSetup, Verdict, FLAG_ALPHA_TEST, FLAG_TRANSPARENT,
+    classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_triangle,
+    source_corners, Corners8, Rejected, SetupVertex, TriSetup, Verdict, FLAG_ALPHA_TEST,
+    FLAG_TRANSPARENT,
 };
 use crate::shade::{
     flat_direct, flat_tile_to_target, shade_sample, shade_tile, shade_tile_to_target,
@@ -143,6 +144,12 @@ impl RenderOptions {
     pub fn tile_for(&self, triangles: usize, width: u32, height: u32) -> u32 {
         self.tile_size
             .unwrap_or_else(|| auto_tile_size(triangles, width, height))
+    }
+
+    /// The tile grid of a frame of `scene` at `width x height`, tiles as [`Self::tile_for`].
+    fn grid(&self, scene: &Scene, width: u32, height: u32) -> TileGrid {
+        let tile = self.tile_for(scene.triangles.len(), width, height);
+        TileGrid::new(width, height, tile)
     }
 
     /// Checks every field against its documented range.
@@ -605,7 +612,7 @@ impl Renderer {
             ));
         }
         let layout = GBufferLayout::for_scene(scene);
-        let grid = TileGrid::new(w, h, self.opts.tile_for(scene.triangles.len(), w, h));
+        let grid = self.opts.grid(scene, w, h);
         let opts = self.opts.clone();
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
@@ -790,7 +797,7 @@ impl Renderer {
         camera.validate()?;
         validate_cheap(scene)?;
         let vp = self.opts.viewport(w, h, camera);
-        let grid = TileGrid::new(w, h, self.opts.tile_for(scene.triangles.len(), w, h));
+        let grid = self.opts.grid(scene, w, h);
         let m = camera.eye_relative_clip(w as f32 / h as f32);
         let mut stats = FrameStats {
             tiles: grid.count(),
@@ -1078,12 +1085,8 @@ fn front_end_impl<F: F8>(
                     // The corners again, re-ordered by `classify_binned` (classify8 keeps no
                     // re-ordered copy), only for a box spanning several tiles.
                     let setup = || {
-                        let t = scene.triangles[src + l];
-                        let sv = [
-                            SetupVertex::original(v.screen[t[0] as usize], 0),
-                            SetupVertex::original(v.screen[t[1] as usize], 1),
-                            SetupVertex::original(v.screen[t[2] as usize], 2),
-                        ];
+                        let sv = source_corners(&v.screen, &scene.triangles[src + l])
+                            .expect("a plain lane's indices were checked");
                         raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
                     };
                     bin_by_ref(chunk, &fp.grid, f.slack, src + l, b, setup);
@@ -1159,11 +1162,10 @@ fn front_one(
     let st = &mut f.st;
     st.input += 1;
     let t = scene.triangles[src];
-    let nv = v.screen.len();
-    if t.iter().any(|&i| i as usize >= nv) {
+    let Some(sv) = source_corners(&v.screen, &t) else {
         st.invalid += 1;
         return;
-    }
+    };
     let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
     let (o0, o1, o2) = (v.outcode[i0], v.outcode[i1], v.outcode[i2]);
     if (o0 | o1 | o2) & OUT_NONFINITE != 0 {
@@ -1186,11 +1188,6 @@ fn front_one(
             Err(e) => st.count(e),
         };
     if o0 | o1 | o2 == 0 {
-        let sv = [
-            SetupVertex::original(v.screen[i0], 0),
-            SetupVertex::original(v.screen[i1], 1),
-            SetupVertex::original(v.screen[i2], 2),
-        ];
         if flags != 0 {
             // Cut-out and transparent triangles are stored set-up.
             emit(sv, st, chunk);

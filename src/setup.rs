@@ -325,6 +325,23 @@ pub fn classify_binned(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
     }
 }
 
+/// The snapped corners of source triangle `t` as unclipped set-up vertices, or `None` for an
+/// index past `screen` (written out, not `[0, 1, 2].map`: that stayed a call per triangle in
+/// the tile phase).
+#[inline(always)]
+pub fn source_corners(screen: &[ScreenVertex], t: &[u32; 3]) -> Option<[SetupVertex; 3]> {
+    let (a, b, c) = (
+        screen.get(t[0] as usize)?,
+        screen.get(t[1] as usize)?,
+        screen.get(t[2] as usize)?,
+    );
+    Some([
+        SetupVertex::original(*a, 0),
+        SetupVertex::original(*b, 1),
+        SetupVertex::original(*c, 2),
+    ])
+}
+
 /// The snapped corners of eight triangles, lane `l` triangle `l`, stored a vertex at a time and
 /// transposed into lanes by [`I8::transpose`]. Against storing them field by field into
 /// per-lane arrays loaded as vectors, that took sphere_1m's front end from 16.85 to 16.36 ms
