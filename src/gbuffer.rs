@@ -552,9 +552,9 @@ struct AttrCache<'a> {
     attr: [Option<(TriAttr, TriData<'a>)>; CACHE_SLOTS],
 }
 
-/// Slots of [`AttrCache`] and of the flat tiles' colour cache (a power of two). 32 measured best of 8 to 64: fewer share slots
+/// Slots of [`AttrCache`] (a power of two). 32 measured best of 8 to 64: fewer share slots
 /// on big meshes, more cost their set-up per tile on small scenes.
-pub(crate) const CACHE_SLOTS: usize = 32;
+const CACHE_SLOTS: usize = 32;
 
 /// What [`AttrCache::get`] found for a triangle.
 enum Cached<'e, 'a> {

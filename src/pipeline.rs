@@ -24,8 +24,8 @@ use crate::setup::{
     FLAG_TRANSPARENT,
 };
 use crate::shade::{
-    flat_direct, flat_tile_to_target, shade_sample, shade_tile, shade_tile_to_target,
-    tile_depth_range, FrameLights, ShadeParams, TileColor, TileLights,
+    flat_direct, flat_values_to_target, shade_sample, shade_tile, shade_tile_to_target,
+    tile_depth_range, FlatColors, FrameLights, ShadeParams, TileColor, TileLights,
 };
 use crate::simd::{Level, F8};
 use crate::target::{split_target, Framebuffer, Target, TileTarget, TileWindow};
@@ -1360,29 +1360,42 @@ fn draw_tile<F: F8>(
         .chunks
         .iter()
         .any(|ch| !ch.transparent_bin(tile).is_empty());
-    wk.raster.clear_to(c.far);
     match c.shading {
         Shading::Deferred => {
-            let mut draw = DrawDepth::<F> {
-                tris: c.tris,
-                lanes: std::marker::PhantomData,
-            };
-            draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
             let mut target = target.filter(|_| !transparent);
             if let Some(rows) = target.as_deref_mut() {
                 if flat_direct(&c.params, c.lights, c.layout) {
-                    // One colour per triangle: no g-buffer, no per-pixel shading.
-                    flat_tile_to_target::<F>(&c.params, c.layout, &rect, &wk.raster, c.tris, rows);
+                    // One colour per triangle: the rasterizer writes the colours themselves,
+                    // so no g-buffer and no per-pixel shading.
+                    let colors = FlatColors::new(&c.params, c.layout);
+                    wk.raster.clear_values(c.far, colors.background());
+                    let mut draw = DrawDepth::<F> {
+                        tris: c.tris,
+                        colors: Some(colors),
+                        lanes: std::marker::PhantomData,
+                    };
+                    draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
+                    flat_values_to_target(&rect, &wk.raster, rows);
                     return true;
                 }
             }
+            wk.raster.clear_to(c.far);
+            let mut draw = DrawDepth::<F> {
+                tris: c.tris,
+                colors: None,
+                lanes: std::marker::PhantomData,
+            };
+            draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
             wk.gbuf
                 .fill_v::<F>(c.layout, &rect, &wk.raster, c.tris, c.scene);
             if deferred_shade::<F>(wk, c, tile, target) {
                 return true;
             }
         }
-        Shading::Forward => forward_tile(wk, c, tile, &rect),
+        Shading::Forward => {
+            wk.raster.clear_to(c.far);
+            forward_tile(wk, c, tile, &rect)
+        }
     }
     if transparent {
         let t = Instant::now();
@@ -1480,16 +1493,22 @@ trait DrawTri {
     fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32);
 }
 
-/// Deferred shading: depth and visibility only.
-struct DrawDepth<'a, F> {
+/// Deferred shading: depth and visibility only; with `colors`, each triangle's colour in
+/// place of its id.
+struct DrawDepth<'a, 's, 'p, F> {
     tris: &'a FrameTris<'a>,
+    colors: Option<FlatColors<'s, 'p>>,
     lanes: std::marker::PhantomData<F>,
 }
 
-impl<F: F8> DrawTri for DrawDepth<'_, F> {
+impl<F: F8> DrawTri for DrawDepth<'_, '_, '_, F> {
     #[inline(always)]
     fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32) {
-        raster.draw_v::<F>(rect, t, id, self.tris);
+        let value = match &self.colors {
+            Some(c) => c.get::<F>(id, self.tris),
+            None => id,
+        };
+        raster.draw_value_v::<F>(rect, t, id, value, self.tris);
     }
 }
 

@@ -256,8 +256,14 @@ impl TileRaster {
 
     /// Resets depth to `far` (the depth format's clear value) and visibility to "none".
     pub fn clear_to(&mut self, far: f32) {
+        self.clear_values(far, NO_TRIANGLE);
+    }
+
+    /// Resets depth to `far` and every visibility entry to `value` (see
+    /// [`TileRaster::draw_value_v`] for buffers that hold values other than ids).
+    pub(crate) fn clear_values(&mut self, far: f32, value: u32) {
         self.depth.fill(f32x8::splat(far));
-        self.vis.fill(i32x8::splat(NO_TRIANGLE as i32));
+        self.vis.fill(i32x8::splat(value as i32));
     }
 
     /// The farthest depth stored in each 8 × 8 block of the tile-local pixels `[0, w) × [0, h)`
@@ -325,8 +331,24 @@ impl TileRaster {
         id: u32,
         alpha: &dyn AlphaTest,
     ) {
+        self.draw_value_v::<F>(r, t, id, id, alpha);
+    }
+
+    /// [`TileRaster::draw_v`] writing `value` into the visibility buffer where the triangle
+    /// wins, in place of its id (`id` still names it to the alpha test). A tile whose every
+    /// triangle has one colour keeps the colours themselves there, so that resolving it is a
+    /// copy.
+    #[inline(always)]
+    pub(crate) fn draw_value_v<F: F8>(
+        &mut self,
+        r: &TileRect,
+        t: &TriSetup,
+        id: u32,
+        value: u32,
+        alpha: &dyn AlphaTest,
+    ) {
         // No per-lane callback: the lane loop would otherwise stay, empty, in the hot loop.
-        self.draw_impl::<F, false>(r, t, id, alpha, |_, _| {});
+        self.draw_impl::<F, false>(r, t, id, value, alpha, |_, _| {});
     }
 
     /// [`TileRaster::draw`], then `on_pass(x, y)` for every tile-local pixel whose fragment
@@ -339,15 +361,17 @@ impl TileRaster {
         alpha: &dyn AlphaTest,
         on_pass: impl FnMut(usize, usize),
     ) {
-        self.draw_impl::<f32x8, true>(r, t, id, alpha, on_pass);
+        self.draw_impl::<f32x8, true>(r, t, id, id, alpha, on_pass);
     }
 
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn draw_impl<F: F8, const EACH: bool>(
         &mut self,
         r: &TileRect,
         t: &TriSetup,
         id: u32,
+        value: u32,
         alpha: &dyn AlphaTest,
         mut on_pass: impl FnMut(usize, usize),
     ) {
@@ -374,7 +398,7 @@ impl TileRaster {
                     let d = &mut self.depth[i / LANES].as_array_mut()[i % LANES];
                     if z < *d {
                         *d = z;
-                        self.vis[i / LANES].as_array_mut()[i % LANES] = id as i32;
+                        self.vis[i / LANES].as_array_mut()[i % LANES] = value as i32;
                         if EACH {
                             on_pass(x, y);
                         }
@@ -387,7 +411,7 @@ impl TileRaster {
         let mut write = DepthWrite::<F> {
             depth: &mut self.depth,
             vis: &mut self.vis,
-            id_v: F::I::splat(id as i32),
+            id_v: F::I::splat(value as i32),
             t,
             id,
             alpha,

@@ -13,7 +13,7 @@
 use crate::binning::FrameTris;
 use crate::binning::{TileGrid, TileRect};
 use crate::camera::Camera;
-use crate::gbuffer::{GBuffer, GBufferLayout, CACHE_SLOTS};
+use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
@@ -555,7 +555,7 @@ fn put_pixels(row: &mut [[u8; 4]], gx: usize, px: [[u8; 4]; 8]) {
     }
 }
 
-/// Whether [`flat_tile_to_target`] may shade a frame's tiles: flat normals, no per-pixel
+/// Whether [`FlatColors`] may shade a frame's tiles: flat normals, no per-pixel
 /// albedo (no texture), no point light and no specular material, so [`directional_groups`]
 /// would give every pixel of a triangle the same colour.
 pub(crate) fn flat_direct(
@@ -569,26 +569,39 @@ pub(crate) fn flat_direct(
         && p.specular_free
 }
 
-/// The colours of the triangles [`flat_tile_to_target`] met in this tile, encoded,
-/// direct-mapped by the low bits of the visibility id as `GBuffer::fill`'s attribute cache.
-struct ColorCache<'s, 'p> {
-    ids: [u32; CACHE_SLOTS],
-    px: [[u8; 4]; CACHE_SLOTS],
+/// The encoded colours of a frame's flat-shaded triangles where [`flat_direct`] holds: what
+/// the rasterizer writes into a tile's visibility buffer in place of their ids, so that the
+/// tile's resolve is a copy ([`flat_values_to_target`]).
+pub(crate) struct FlatColors<'s, 'p> {
     p: &'s ShadeParams<'p>,
     layout: GBufferLayout,
     any_emissive: bool,
 }
 
-impl ColorCache<'_, '_> {
-    /// The encoded colour of triangle `id` (the background for an id that names none). A
-    /// method, not a closure: a closure left out of line would lose the AVX2 target feature.
+impl<'s, 'p> FlatColors<'s, 'p> {
+    /// The colours of the frame shaded with `p` and `layout`.
+    pub fn new(p: &'s ShadeParams<'p>, layout: GBufferLayout) -> Self {
+        FlatColors {
+            p,
+            layout,
+            any_emissive: p.scene.materials.iter().any(|m| m.emissive != Vec3::ZERO),
+        }
+    }
+
+    /// The background, encoded as the visibility buffer holds it.
+    pub fn background(&self) -> u32 {
+        u32::from_le_bytes(self.p.background)
+    }
+
+    /// The encoded colour of triangle `id` (the background for an id that names none): the
+    /// 8-wide shader's ([`lit`] and [`encode8`] on its splatted sample), so the bytes are those
+    /// of the g-buffer fill followed by [`shade_tile_to_target`]. A method, not a closure: a
+    /// closure left out of line would lose the AVX2 target feature.
     #[inline(always)]
-    fn get<F: F8>(&mut self, id: u32, tris: &FrameTris<'_>) -> [u8; 4] {
-        let k = id as usize & (CACHE_SLOTS - 1);
-        if self.ids[k] != id {
-            self.ids[k] = id;
-            let (p, layout) = (self.p, self.layout);
-            self.px[k] = match tris
+    pub fn get<F: F8>(&self, id: u32, tris: &FrameTris<'_>) -> u32 {
+        let (p, layout) = (self.p, self.layout);
+        u32::from_le_bytes(
+            match tris
                 .source(id)
                 .and_then(|src| crate::gbuffer::flat_sample(p.scene, layout, src as usize))
             {
@@ -599,60 +612,26 @@ impl ColorCache<'_, '_> {
                     encode8(p.encoding, rgb, F::I::splat(-1), p.background)[0]
                 }
                 None => p.background,
-            };
-        }
-        self.px[k]
+            },
+        )
     }
 }
 
-/// The tile's pixels shaded and encoded straight from the visibility buffer, one colour per
-/// flat-shaded triangle, where [`flat_direct`] holds: no g-buffer at all. Each triangle's
-/// colour is the 8-wide shader's ([`lit`] and [`encode8`] on its splatted sample), so the
-/// bytes are those of the g-buffer fill followed by [`shade_tile_to_target`].
+/// A tile drawn with [`FlatColors`] values in its visibility buffer (cleared to
+/// [`FlatColors::background`]), copied into its target rows: every pixel's colour is already
+/// there.
 #[inline(always)]
-pub(crate) fn flat_tile_to_target<F: F8>(
-    p: &ShadeParams<'_>,
-    layout: GBufferLayout,
+pub(crate) fn flat_values_to_target(
     rect: &TileRect,
     raster: &TileRaster,
-    tris: &FrameTris<'_>,
     rows: &mut TileWindow<'_, [u8; 4]>,
 ) {
-    let bg = p.background;
-    let mut cache = ColorCache {
-        ids: [NO_TRIANGLE; CACHE_SLOTS],
-        px: [bg; CACHE_SLOTS],
-        p,
-        layout,
-        any_emissive: p.scene.materials.iter().any(|m| m.emissive != Vec3::ZERO),
-    };
     let gpr = raster.size() / crate::raster::LANES;
-    let bg32 = u32::from_le_bytes(bg) as i32;
     for (y, row) in rows.rows().enumerate().take(rect.h as usize) {
         for gx in 0..(rect.w as usize).div_ceil(8) {
-            let group = raster.vis[y * gpr + gx];
-            let lanes = F::I::from_wide(group);
-            let ids = group.to_array();
-            let first = ids[0] as u32;
-            let px = if lanes.cmp_eq(F::I::splat(ids[0])).all() {
-                [if first == NO_TRIANGLE {
-                    bg
-                } else {
-                    cache.get::<F>(first, tris)
-                }; 8]
-            } else {
-                // Each triangle of the group once, its colour blended into its lanes.
-                let mut px = F::I::splat(bg32);
-                let mut todo = !lanes.cmp_eq(F::I::splat(NO_TRIANGLE as i32)).move_mask() & 0xff;
-                while todo != 0 {
-                    let id = ids[todo.trailing_zeros() as usize];
-                    let sel = lanes.cmp_eq(F::I::splat(id));
-                    todo &= !sel.move_mask();
-                    let c = u32::from_le_bytes(cache.get::<F>(id as u32, tris)) as i32;
-                    px = sel.blend(F::I::splat(c), px);
-                }
-                px.to_array().map(|v| (v as u32).to_le_bytes())
-            };
+            let px = raster.vis[y * gpr + gx]
+                .to_array()
+                .map(|v| (v as u32).to_le_bytes());
             put_pixels(row, gx, px);
         }
     }

@@ -16,8 +16,8 @@ fn opts(shading: Shading) -> RenderOptions {
     }
 }
 
-/// Opaque test scenes: the demo (textures, specular, 4 point lights), a model with 300
-/// scattered lights, and one with 3000 small lights.
+/// Opaque test scenes: the demo (textures, specular, 4 point lights), models under the
+/// SCENE_SPEC light alone, a model with 300 scattered lights, and one with 3000 small lights.
 fn opaque_scenes() -> Vec<(String, Scene, Camera)> {
     let mut v = vec![];
     let (demo, cam) = tegula::demo::demo_scene();
@@ -27,6 +27,19 @@ fn opaque_scenes() -> Vec<(String, Scene, Camera)> {
     let s = load_spec(&p);
     let c = spec_camera(&s);
     v.push(("spider (spec)".to_string(), s, c));
+    // Flat normals under the same lighting: the rasterizer writes each triangle's colour in
+    // place of its id (one material, then several, with an emitter among them).
+    for (rel, materials) in [
+        ("teapot/teapot.obj", false),
+        ("cornell_box/CornellBox-Original.obj", true),
+    ] {
+        let s = tegula::load_obj(find_model(rel).unwrap(), &tegula::LoadOptions { materials })
+            .unwrap()
+            .scene;
+        assert!(s.lights.points.is_empty());
+        let c = spec_camera(&s);
+        v.push((format!("{rel} (flat, materials: {materials})"), s, c));
+    }
     for (rel, n, frac) in [
         ("spot/cow.obj", 300, 0.3),
         ("teapot/teapot.obj", 3000, 0.08),
