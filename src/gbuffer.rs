@@ -157,8 +157,12 @@ impl GBuffer {
             && !layout.view_depth;
         let gpr = s / crate::raster::LANES;
         let mut cache = AttrCache::default();
+        let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
+        // Groups wholly on the image (the last may be cut by its right edge).
+        let whole = rect.w as usize / crate::raster::LANES;
         for y in 0..rect.h as usize {
-            for gx in 0..(rect.w as usize).div_ceil(crate::raster::LANES) {
+            let mut gx = 0;
+            while gx < groups {
                 let group = raster.vis[y * gpr + gx];
                 let ids = group.to_array();
                 let first = ids[0] as u32;
@@ -166,6 +170,7 @@ impl GBuffer {
                 // the masked loop below would also cover, at 7% more instructions per frame.
                 let same = F::I::from_wide(group).cmp_eq(F::I::splat(ids[0])).all();
                 if same && first == NO_TRIANGLE {
+                    gx += 1;
                     continue;
                 }
                 let (i, px0, py) = (
@@ -173,13 +178,28 @@ impl GBuffer {
                     rect.x0 + (gx * 8) as i32,
                     rect.y0 + y as i32,
                 );
-                if same && gx * 8 + 8 <= rect.w as usize {
+                if same && gx < whole {
+                    // The following groups of the same triangle, in one pass that sets up its
+                    // constants once.
+                    let mut run = 1;
+                    while gx + run < whole
+                        && F::I::from_wide(raster.vis[y * gpr + gx + run])
+                            .cmp_eq(F::I::splat(ids[0]))
+                            .all()
+                    {
+                        run += 1;
+                    }
                     match cache.get(first, tris, scene, layout, flat) {
-                        Cached::Flat(c) => self.store8::<F>(i, c, 0xff),
+                        Cached::Flat(c) => {
+                            for g in 0..run {
+                                self.store8::<F>(i + g * 8, c, 0xff);
+                            }
+                        }
                         // Smooth normals: interpolate the 8 pixels together.
-                        Cached::Attr(a, d) => self.write8::<F>(i, a, d, px0, py, 0xff),
+                        Cached::Attr(a, d) => self.write_run::<F>(i, a, d, px0, py, run),
                         Cached::None => {}
                     }
+                    gx += run;
                     continue;
                 }
                 // Several triangles (or some background, or the image's right edge): the
@@ -198,7 +218,34 @@ impl GBuffer {
                         Cached::None => {}
                     }
                 }
+                gx += 1;
             }
+        }
+    }
+
+    /// [`GBuffer::write8`] of `groups` whole groups of one triangle from pixel index `i`
+    /// (pixels `px0 ..` of row `py`), its constants splatted once for all of them.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn write_run<F: F8>(
+        &mut self,
+        i: usize,
+        a: &TriAttr,
+        d: &TriData<'_>,
+        px0: i32,
+        py: i32,
+        groups: usize,
+    ) {
+        if self.layout.albedo {
+            for g in 0..groups {
+                self.write8::<F>(i + g * 8, a, d, px0 + (g * 8) as i32, py, 0xff);
+            }
+            return;
+        }
+        let lanes = TriLanes::<F>::new(a, d, py);
+        for g in 0..groups {
+            let (n, w, _) = lanes.at(px0 + (g * 8) as i32);
+            self.put_group::<F>(i + g * 8, n, w, d.material, F::splat(0.0), 0xff);
         }
     }
 
@@ -218,42 +265,9 @@ impl GBuffer {
         bits: u32,
     ) {
         let layout = self.layout;
-        let splat = F::splat;
-        let one = F::splat(1.0);
-        let fx =
-            F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7])) - splat(a.x_ref);
-        let fy = py as f32 - a.y_ref;
-        let eval = |p: &crate::setup::Plane| (splat(p.c) + splat(p.dx) * fx) + splat(p.dy * fy);
-        let w = one / eval(&a.w);
-        let b1 = eval(&a.b1) * w;
-        let b2 = eval(&a.b2) * w;
-        let b0 = (one - b1) - b2;
-        let n = d.normals;
-        let lerp = |k: usize| (splat(n[0][k]) * b0 + splat(n[1][k]) * b1) + splat(n[2][k]) * b2;
-        let v = if d.smooth {
-            [lerp(0), lerp(1), lerp(2)]
-        } else {
-            [splat(n[0][0]), splat(n[0][1]), splat(n[0][2])]
-        };
-        let rcp = one / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
-        let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+        let (n, w, [b0, b1, b2]) = TriLanes::<F>::new(a, d, py).at(px0);
         let mask = lane_mask::<F>(bits);
-        let [n0, n1, n2] = &mut self.normal;
-        put8(n0, i, ok.blend(v[0] * rcp, F::splat(0.0)), mask, bits);
-        put8(n1, i, ok.blend(v[1] * rcp, F::splat(0.0)), mask, bits);
-        put8(n2, i, ok.blend(v[2] * rcp, F::splat(0.0)), mask, bits);
-        if layout.material {
-            if let Some(m) = self.material.get_mut(i..i + 8) {
-                for (l, m) in m.iter_mut().enumerate() {
-                    if bits >> l & 1 != 0 {
-                        *m = d.material as u16;
-                    }
-                }
-            }
-        }
-        if layout.view_depth {
-            put8(&mut self.view_depth, i, w, mask, bits);
-        }
+        self.put_group::<F>(i, n, w, d.material, mask, bits);
         if layout.albedo {
             let (b0, b1, b2) = (b0.to_array(), b1.to_array(), b2.to_array());
             // The LOD (mip-mapped texture only) is the scalar `TriData::lod`, as the forward
@@ -271,6 +285,29 @@ impl GBuffer {
                     put(l, d.albedo(b));
                 }
             }
+        }
+    }
+
+    /// The normals `n` (and view depth `w`, material `material`, as the layout has them) of
+    /// the lanes `bits` (`mask` as floats) of the group at pixel index `i`.
+    #[inline(always)]
+    fn put_group<F: F8>(&mut self, i: usize, n: [F; 3], w: F, material: u32, mask: F, bits: u32) {
+        let layout = self.layout;
+        let [n0, n1, n2] = &mut self.normal;
+        put8(n0, i, n[0], mask, bits);
+        put8(n1, i, n[1], mask, bits);
+        put8(n2, i, n[2], mask, bits);
+        if layout.material {
+            if let Some(m) = self.material.get_mut(i..i + 8) {
+                for (l, m) in m.iter_mut().enumerate() {
+                    if bits >> l & 1 != 0 {
+                        *m = material as u16;
+                    }
+                }
+            }
+        }
+        if layout.view_depth {
+            put8(&mut self.view_depth, i, w, mask, bits);
         }
     }
 
@@ -512,6 +549,73 @@ pub(crate) fn flat_sample(scene: &Scene, layout: GBufferLayout, src: usize) -> O
 #[inline]
 pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f32) -> Sample {
     TriData::new(scene, layout, src).sample(b, w)
+}
+
+/// One triangle's interpolation constants on one row, splatted: [`TriLanes::at`] gives the
+/// weights and normals of [`TriAttr::weights`] and [`TriData::sample`] 8 pixels at a time,
+/// with their operations in their order, so every value equals the scalar one (the forward
+/// path, which is scalar, must match the deferred one to the bit). Made once for a run of
+/// groups of the same triangle, so the run's loop keeps them in registers.
+struct TriLanes<F: F8> {
+    x_ref: F,
+    /// `(c, dx, dy · fy)` of the planes `w`, `b1`, `b2`.
+    planes: [(F, F, F); 3],
+    /// Corner normals (all three the face normal for a flat triangle).
+    normals: [[F; 3]; 3],
+    smooth: bool,
+}
+
+impl<F: F8> TriLanes<F> {
+    #[inline(always)]
+    fn new(a: &TriAttr, d: &TriData<'_>, py: i32) -> Self {
+        let splat = F::splat;
+        let fy = py as f32 - a.y_ref;
+        let plane = |p: &crate::setup::Plane| (splat(p.c), splat(p.dx), splat(p.dy * fy));
+        let n = d.normals;
+        TriLanes {
+            x_ref: splat(a.x_ref),
+            planes: [plane(&a.w), plane(&a.b1), plane(&a.b2)],
+            normals: [
+                [splat(n[0][0]), splat(n[0][1]), splat(n[0][2])],
+                [splat(n[1][0]), splat(n[1][1]), splat(n[1][2])],
+                [splat(n[2][0]), splat(n[2][1]), splat(n[2][2])],
+            ],
+            smooth: d.smooth,
+        }
+    }
+
+    /// Unit normals (zero where degenerate), view depth `w` and the corner weights of pixels
+    /// `px0 .. px0 + 8` of the row.
+    #[inline(always)]
+    fn at(&self, px0: i32) -> ([F; 3], F, [F; 3]) {
+        let one = F::splat(1.0);
+        let fx = F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7])) - self.x_ref;
+        let eval = |(c, dx, dy): (F, F, F)| (c + dx * fx) + dy;
+        let [pw, p1, p2] = self.planes;
+        let w = one / eval(pw);
+        let b1 = eval(p1) * w;
+        let b2 = eval(p2) * w;
+        let b0 = (one - b1) - b2;
+        let n = &self.normals;
+        let lerp = |k: usize| (n[0][k] * b0 + n[1][k] * b1) + n[2][k] * b2;
+        let v = if self.smooth {
+            [lerp(0), lerp(1), lerp(2)]
+        } else {
+            n[0]
+        };
+        let rcp = one / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
+        let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+        let zero = F::splat(0.0);
+        (
+            [
+                ok.blend(v[0] * rcp, zero),
+                ok.blend(v[1] * rcp, zero),
+                ok.blend(v[2] * rcp, zero),
+            ],
+            w,
+            [b0, b1, b2],
+        )
+    }
 }
 
 /// The lanes of `bits` (bit `l` = lane `l`) as a float lane mask.
