@@ -171,6 +171,16 @@ pub struct ChunkBins {
     tlist: Vec<TriRef>,
     /// What happened to this chunk's input.
     pub stats: FrontStats,
+    /// Flat-shaded frames ([`crate::shade::FlatColors`]): the encoded colour of source triangle
+    /// `first + i` at `colors[i]`, written by the front end for every triangle it binned by
+    /// reference (other slots hold stale values, never read). Valid only while `has_colors`.
+    colors: Vec<u32>,
+    /// The chunk's first source triangle (`colors[0]`'s).
+    first: u32,
+    /// Whether this frame's front end wrote `colors`.
+    has_colors: bool,
+    /// The source triangles binned by reference whose colours are still to be computed.
+    pub pending: Vec<u32>,
 }
 
 /// Appends `(tile, r)` for every tile the triangle touches, skipping tiles of its box that its
@@ -217,6 +227,35 @@ fn bin_tiles(
 }
 
 impl ChunkBins {
+    /// Makes room for the colours of the source triangles `range` (see [`ChunkBins::color`]),
+    /// or, given `false`, marks the chunk as having none this frame.
+    pub fn prepare_colors(&mut self, range: std::ops::Range<usize>, on: bool) {
+        self.has_colors = on;
+        self.first = range.start as u32;
+        if on && self.colors.len() < range.len() {
+            self.colors.resize(range.len(), 0);
+        }
+    }
+
+    /// Records the colour of source triangle `src` (one of the chunk's, binned by reference).
+    #[inline(always)]
+    pub fn set_color(&mut self, src: usize, color: u32) {
+        if let Some(c) = self.colors.get_mut(src.wrapping_sub(self.first as usize)) {
+            *c = color;
+        }
+    }
+
+    /// The front end's colour of by-reference entry `src`, if this frame has colours.
+    #[inline(always)]
+    pub fn color(&self, src: u32) -> Option<u32> {
+        if !self.has_colors {
+            return None;
+        }
+        self.colors
+            .get(src.wrapping_sub(self.first) as usize)
+            .copied()
+    }
+
     /// Empties the chunk, keeping its allocations.
     pub fn clear(&mut self) {
         self.tris.clear();
@@ -228,6 +267,8 @@ impl ChunkBins {
         self.tlist.clear();
         self.tstart.clear();
         self.stats = FrontStats::default();
+        self.has_colors = false;
+        self.pending.clear();
     }
 
     /// Stores a set-up triangle and bins it; transparent triangles go to a second set of bins,

@@ -24,7 +24,7 @@ use crate::setup::{
     FLAG_TRANSPARENT,
 };
 use crate::shade::{
-    flat_direct, flat_values_to_target, shade_sample, shade_tile, shade_tile_to_target,
+    flat_direct, flat_frame, flat_values_to_target, shade_sample, shade_tile, shade_tile_to_target,
     tile_depth_range, FlatColors, FrameLights, ShadeParams, TileColor, TileLights,
 };
 use crate::simd::{Level, F8};
@@ -509,9 +509,14 @@ impl Renderer {
         };
         layout.filter = self.opts.filter;
         let opts = self.opts.clone();
+        let params = ShadeParams::new(scene, opts.encoding, opts.background);
+        // The tiles' flat colours, from the front end where every flat tile will use them.
+        let colors =
+            (opts.shading == Shading::Deferred && opts.samples <= 1 && flat_frame(&params, layout))
+                .then(|| FlatColors::new(&params, layout));
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
-            let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true)?;
+            let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true, colors)?;
             stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
             let t2 = Instant::now();
             self.lights.prepare(scene, camera, &grid, opts.cull_lights);
@@ -703,7 +708,7 @@ impl Renderer {
     ) -> Result<Vec<u32>> {
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
-            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, true)?;
+            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, true, None)?;
             let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<u32>> = (0..grid.count())
@@ -742,7 +747,7 @@ impl Renderer {
         let pool = std::sync::Arc::clone(&self.pool);
         pool.install(|| {
             // Every triangle: one that covers no pixel centre still has edges near some.
-            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, false)?;
+            let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, false, None)?;
             let tris = self.frame_tris(scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<bool>> = (0..grid.count())
@@ -792,6 +797,7 @@ impl Renderer {
         w: u32,
         h: u32,
         drop_uncovered: bool,
+        colors: Option<FlatColors<'_, '_>>,
     ) -> Result<(TileGrid, Viewport, usize, FrameStats)> {
         crate::target::validate_size(w, h)?;
         camera.validate()?;
@@ -845,6 +851,7 @@ impl Renderer {
             drop_uncovered: drop_uncovered && vp.sample_margin == 0,
             batch: self.batch_front,
             level: self.opts.simd.level(),
+            colors,
         };
         self.chunks[..n_chunks]
             .par_iter_mut()
@@ -968,6 +975,9 @@ struct FrontParams<'a> {
     /// The build of the front end to run (what the CPU has and the options allow).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     level: Level,
+    /// Flat frames ([`flat_frame`]): the colours of the triangles binned by reference are
+    /// computed here, eight per shader call, rather than in every tile that draws them.
+    colors: Option<FlatColors<'a, 'a>>,
 }
 
 fn front_end(
@@ -1037,6 +1047,7 @@ fn front_end_impl<F: F8>(
     fp: &FrontParams<'_>,
 ) {
     chunk.clear();
+    chunk.prepare_colors(range.clone(), fp.colors.is_some());
     let mut f = FrontState {
         // Samples off pixel centres may cover pixels of a tile whose centres the edges miss.
         slack: (fp.vp.sample_margin > 0) as i32,
@@ -1047,7 +1058,7 @@ fn front_end_impl<F: F8>(
     let mut src = range.start;
     while src < range.end {
         if range.end - src < 8 || !fp.batch {
-            front_one(&mut f, chunk, scene, src, v, fp);
+            front_one::<F>(&mut f, chunk, scene, src, v, fp);
             src += 1;
             continue;
         }
@@ -1074,7 +1085,7 @@ fn front_end_impl<F: F8>(
         let (verdicts, bbox) = classify8::<F>(&corners, &fp.vp, fp.cull_back, fp.drop_uncovered);
         for (l, &verdict) in verdicts.iter().enumerate() {
             if plain >> l & 1 == 0 || verdict == Verdict::Large {
-                front_one(&mut f, chunk, scene, src + l, v, fp);
+                front_one::<F>(&mut f, chunk, scene, src + l, v, fp);
                 continue;
             }
             f.st.input += 1;
@@ -1090,6 +1101,9 @@ fn front_end_impl<F: F8>(
                         raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
                     };
                     bin_by_ref(chunk, &fp.grid, f.slack, src + l, b, setup);
+                    if fp.colors.is_some() {
+                        chunk.pending.push((src + l) as u32);
+                    }
                 }
                 Verdict::Uncovered => f.st.uncovered += 1,
                 Verdict::Rejected(e) => f.st.count(e),
@@ -1097,6 +1111,18 @@ fn front_end_impl<F: F8>(
             }
         }
         src += 8;
+    }
+    if let Some(colors) = &fp.colors {
+        // The colours of the triangles binned by reference, eight per shader call.
+        let pending = std::mem::take(&mut chunk.pending);
+        for b in pending.chunks(8) {
+            let src = std::array::from_fn(|l| b[l.min(b.len() - 1)] as usize);
+            let c = colors.of_sources8::<F>(src);
+            for (&s, &c) in b.iter().zip(&c) {
+                chunk.set_color(s as usize, c);
+            }
+        }
+        chunk.pending = pending;
     }
     chunk.finish(&fp.grid);
     let bins = chunk.stats.bin_entries;
@@ -1149,7 +1175,7 @@ fn bin_by_ref(
 /// outcodes, then classification and binning by reference, or set-up and storing (clipped
 /// pieces, cut-out and transparent triangles).
 #[inline(always)]
-fn front_one(
+fn front_one<F: F8>(
     f: &mut FrontState,
     chunk: &mut ChunkBins,
     scene: &Scene,
@@ -1198,6 +1224,9 @@ fn front_one(
             Ok(c) => {
                 st.setup += 1;
                 bin_by_ref(chunk, grid, slack, src, c.bbox, || raster_setup(&c, vp, 0));
+                if fp.colors.is_some() {
+                    chunk.pending.push(src as u32);
+                }
             }
             Err(e) => st.count(e),
         }
@@ -1431,7 +1460,7 @@ fn draw_bins<F: F8>(
                     c.tris.prefetch(ci, ahead);
                 }
                 if let Some((t, id)) = c.tris.setup(ci, r) {
-                    draw.draw(raster, rect, &t, id);
+                    draw.draw(raster, rect, &t, ci, id);
                 }
             }
         }
@@ -1452,7 +1481,7 @@ fn draw_bins<F: F8>(
                     c.tris.prefetch(ci, ahead);
                 }
                 match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, bound)) {
-                    Some((t, id)) => draw.draw(raster, rect, &t, id),
+                    Some((t, id)) => draw.draw(raster, rect, &t, ci, id),
                     None => culled += 1,
                 }
                 k += 1;
@@ -1490,7 +1519,14 @@ fn forward_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRe
 /// `#[inline(always)]` method rather than a closure: a closure stayed a call per triangle
 /// (grid_100k: 150 → 276 M instructions per frame).
 trait DrawTri {
-    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32);
+    fn draw(
+        &mut self,
+        raster: &mut TileRaster,
+        rect: &TileRect,
+        t: &TriSetup,
+        chunk: usize,
+        id: u32,
+    );
 }
 
 /// Deferred shading: depth and visibility only; with `colors`, each triangle's colour in
@@ -1503,9 +1539,16 @@ struct DrawDepth<'a, 's, 'p, F> {
 
 impl<F: F8> DrawTri for DrawDepth<'_, '_, '_, F> {
     #[inline(always)]
-    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32) {
+    fn draw(
+        &mut self,
+        raster: &mut TileRaster,
+        rect: &TileRect,
+        t: &TriSetup,
+        chunk: usize,
+        id: u32,
+    ) {
         let value = match &self.colors {
-            Some(c) => c.get::<F>(id, self.tris),
+            Some(c) => c.get::<F>(chunk, id, self.tris),
             None => id,
         };
         raster.draw_value_v::<F>(rect, t, id, value, self.tris);
@@ -1522,7 +1565,7 @@ struct DrawShaded<'a, 'c> {
 
 impl DrawTri for DrawShaded<'_, '_> {
     #[inline(always)]
-    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, id: u32) {
+    fn draw(&mut self, raster: &mut TileRaster, rect: &TileRect, t: &TriSetup, _: usize, id: u32) {
         let c = self.c;
         let Some(attr) = c.tris.attr(id) else {
             return;
@@ -1927,7 +1970,7 @@ mod tests {
     );
 
     fn binned(r: &mut Renderer, scene: &Scene, cam: &Camera, drop_uncovered: bool) -> Binned {
-        let (grid, _, n, stats) = r.front(scene, cam, 320, 200, drop_uncovered).unwrap();
+        let (grid, _, n, stats) = r.front(scene, cam, 320, 200, drop_uncovered, None).unwrap();
         let chunks = &r.chunks[..n];
         let bins = |f: &dyn Fn(&ChunkBins, usize) -> Vec<TriRef>| {
             (0..grid.count())

@@ -555,6 +555,16 @@ fn put_pixels(row: &mut [[u8; 4]], gx: usize, px: [[u8; 4]; 8]) {
     }
 }
 
+/// Whether every tile that [`flat_direct`] lets shade through [`FlatColors`] will, whatever
+/// light culling keeps: `flat_direct` with no point light in the scene at all. The front end
+/// then computes the colours of the triangles it bins by reference, eight per shader call.
+pub(crate) fn flat_frame(p: &ShadeParams<'_>, layout: GBufferLayout) -> bool {
+    matches!(p.scene.normals, Normals::PerTriangle(_))
+        && !layout.albedo
+        && p.scene.lights.points.is_empty()
+        && p.specular_free
+}
+
 /// Whether [`FlatColors`] may shade a frame's tiles: flat normals, no per-pixel
 /// albedo (no texture), no point light and no specular material, so [`directional_groups`]
 /// would give every pixel of a triangle the same colour.
@@ -572,6 +582,7 @@ pub(crate) fn flat_direct(
 /// The encoded colours of a frame's flat-shaded triangles where [`flat_direct`] holds: what
 /// the rasterizer writes into a tile's visibility buffer in place of their ids, so that the
 /// tile's resolve is a copy ([`flat_values_to_target`]).
+#[derive(Clone, Copy)]
 pub(crate) struct FlatColors<'s, 'p> {
     p: &'s ShadeParams<'p>,
     layout: GBufferLayout,
@@ -597,23 +608,88 @@ impl<'s, 'p> FlatColors<'s, 'p> {
     /// 8-wide shader's ([`lit`] and [`encode8`] on its splatted sample), so the bytes are those
     /// of the g-buffer fill followed by [`shade_tile_to_target`]. A method, not a closure: a
     /// closure left out of line would lose the AVX2 target feature.
+    ///
+    /// Entries binned by reference take the colour the front end left in their chunk `chunk`
+    /// ([`FlatColors::of_sources8`]), where it did.
     #[inline(always)]
-    pub fn get<F: F8>(&self, id: u32, tris: &FrameTris<'_>) -> u32 {
+    pub fn get<F: F8>(&self, chunk: usize, id: u32, tris: &FrameTris<'_>) -> u32 {
+        if id & crate::binning::STORED == 0 {
+            if let Some(c) = tris.chunks.get(chunk).and_then(|ch| ch.color(id)) {
+                return c;
+            }
+        }
+        match tris.source(id) {
+            Some(src) => self.of_source::<F>(src as usize),
+            None => self.background(),
+        }
+    }
+
+    /// The encoded colour of source triangle `src` (the background for one the scene lacks).
+    #[inline(always)]
+    pub fn of_source<F: F8>(&self, src: usize) -> u32 {
         let (p, layout) = (self.p, self.layout);
-        u32::from_le_bytes(
-            match tris
-                .source(id)
-                .and_then(|src| crate::gbuffer::flat_sample(p.scene, layout, src as usize))
-            {
-                Some(s) => {
-                    let mats = layout.material.then_some([s.material as u16; 8]);
-                    let n = splat3::<F>(s.normal);
-                    let rgb = lit::<F>(p.scene, n, None, mats, self.any_emissive);
-                    encode8(p.encoding, rgb, F::I::splat(-1), p.background)[0]
+        u32::from_le_bytes(match crate::gbuffer::flat_sample(p.scene, layout, src) {
+            Some(s) => {
+                let mats = layout.material.then_some([s.material as u16; 8]);
+                let n = splat3::<F>(s.normal);
+                let rgb = lit::<F>(p.scene, n, None, mats, self.any_emissive);
+                encode8(p.encoding, rgb, F::I::splat(-1), p.background)[0]
+            }
+            None => p.background,
+        })
+    }
+
+    /// [`FlatColors::of_source`] of eight source triangles, one per lane of one shader call:
+    /// the front end's batch of eight. The shader and encoder work lane by lane, so each
+    /// colour is the one [`FlatColors::of_source`] gives.
+    #[inline(always)]
+    pub fn of_sources8<F: F8>(&self, src: [usize; 8]) -> [u32; 8] {
+        let (p, layout) = (self.p, self.layout);
+        let scene = p.scene;
+        let mut normal = [[0.0f32; 8]; 3];
+        let mut mats = [0u16; 8];
+        // `flat_sample`'s normal and material, without the rest of its sample: the face
+        // normals normalized in lanes, with `normalize_or_zero`'s operations in its order.
+        let mut whole = matches!(scene.normals, Normals::PerTriangle(_));
+        if let Normals::PerTriangle(nf) = &scene.normals {
+            for (l, &s) in src.iter().enumerate() {
+                let m = scene.material_of(s);
+                match nf.get(s) {
+                    Some(n) if (m as usize) < scene.materials.len() => {
+                        normal[0][l] = n.x;
+                        normal[1][l] = n.y;
+                        normal[2][l] = n.z;
+                        mats[l] = m as u16;
+                    }
+                    _ => whole = false,
                 }
-                None => p.background,
-            },
-        )
+            }
+        }
+        if !whole {
+            // A triangle or material the scene lacks: one at a time, as the tiles would.
+            let mut out = [0; 8];
+            for (o, &s) in out.iter_mut().zip(&src) {
+                *o = self.of_source::<F>(s);
+            }
+            return out;
+        }
+        let v = [F::new(normal[0]), F::new(normal[1]), F::new(normal[2])];
+        let rcp = F::splat(1.0) / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
+        let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+        let zero = F::splat(0.0);
+        let n = [
+            ok.blend(v[0] * rcp, zero),
+            ok.blend(v[1] * rcp, zero),
+            ok.blend(v[2] * rcp, zero),
+        ];
+        let rgb = lit::<F>(
+            p.scene,
+            n,
+            None,
+            layout.material.then_some(mats),
+            self.any_emissive,
+        );
+        encode8(p.encoding, rgb, F::I::splat(-1), p.background).map(u32::from_le_bytes)
     }
 }
 

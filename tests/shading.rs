@@ -283,3 +283,40 @@ fn transparency_is_deterministic_across_threads_and_tiles() {
         }
     }
 }
+
+/// Flat tiles get their colours from the front end only where the scene has no point light.
+/// Here its one point light sits behind the camera and reaches nothing on screen, so light
+/// culling drops it: the tiles still take the flat path, computing the colours themselves. The
+/// image must be the one without the light (front-end colours) and forward shading's.
+#[test]
+fn flat_tiles_shade_alike_with_and_without_the_front_ends_colours() {
+    let s = tegula::load_obj(
+        find_model("teapot/teapot.obj").unwrap(),
+        &tegula::LoadOptions { materials: false },
+    )
+    .unwrap()
+    .scene;
+    let cam = spec_camera(&s);
+    let mut lit = s.clone();
+    let back = cam.eye + (cam.eye - cam.target).normalize() * 10.0 * cam.near;
+    lit.lights.points.push(tegula::scene::PointLight {
+        position: back,
+        color: Vec3::ONE,
+        intensity: 1.0,
+        radius: cam.near,
+    });
+    let (w, h) = (317, 203);
+    let mut r = tegula::Renderer::new(opts(Shading::Deferred)).unwrap();
+    let mut culled = tegula::Framebuffer::new(w, h, true).unwrap();
+    let stats = r.render(&lit, &cam, &mut culled).unwrap();
+    assert_eq!(stats.light_tile_pairs, 0, "the light reaches no tile");
+    let plain = render_with(&s, &cam, w, h, opts(Shading::Deferred));
+    let forward = render_with(&lit, &cam, w, h, opts(Shading::Forward));
+    assert!(
+        plain.color.iter().any(|p| p != &plain.color[0]),
+        "something drawn"
+    );
+    assert_eq!(differing_pixels(&culled, &plain), 0);
+    assert_eq!(differing_pixels(&culled, &forward), 0);
+    assert!(culled.depth == plain.depth);
+}
