@@ -180,7 +180,7 @@ pub struct ChunkBins {
     /// Whether this frame's front end wrote `colors`.
     has_colors: bool,
     /// The source triangles binned by reference whose colours are still to be computed.
-    pub pending: Vec<u32>,
+    pub(crate) pending: Vec<u32>,
 }
 
 /// Appends `(tile, r)` for every tile the triangle touches, skipping tiles of its box that its
@@ -229,7 +229,7 @@ fn bin_tiles(
 impl ChunkBins {
     /// Makes room for the colours of the source triangles `range` (see [`ChunkBins::color`]),
     /// or, given `false`, marks the chunk as having none this frame.
-    pub fn prepare_colors(&mut self, range: std::ops::Range<usize>, on: bool) {
+    pub(crate) fn prepare_colors(&mut self, range: std::ops::Range<usize>, on: bool) {
         self.has_colors = on;
         self.first = range.start as u32;
         if on && self.colors.len() < range.len() {
@@ -239,7 +239,7 @@ impl ChunkBins {
 
     /// Records the colour of source triangle `src` (one of the chunk's, binned by reference).
     #[inline(always)]
-    pub fn set_color(&mut self, src: usize, color: u32) {
+    pub(crate) fn set_color(&mut self, src: usize, color: u32) {
         if let Some(c) = self.colors.get_mut(src.wrapping_sub(self.first as usize)) {
             *c = color;
         }
@@ -247,7 +247,7 @@ impl ChunkBins {
 
     /// The front end's colour of by-reference entry `src`, if this frame has colours.
     #[inline(always)]
-    pub fn color(&self, src: u32) -> Option<u32> {
+    pub(crate) fn color(&self, src: u32) -> Option<u32> {
         if !self.has_colors {
             return None;
         }
