@@ -603,19 +603,22 @@ impl<F: F8> TriLanes<F> {
         } else {
             n[0]
         };
-        let rcp = one / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
-        let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
-        let zero = F::splat(0.0);
-        (
-            [
-                ok.blend(v[0] * rcp, zero),
-                ok.blend(v[1] * rcp, zero),
-                ok.blend(v[2] * rcp, zero),
-            ],
-            w,
-            [b0, b1, b2],
-        )
+        (normalize_or_zero8(v), w, [b0, b1, b2])
     }
+}
+
+/// glam's `Vec3::normalize_or_zero` in 8 lanes, with its operations in its order, so each lane
+/// equals the scalar result: `v / |v|`, or zero where `1 / |v|` is not finite and positive.
+#[inline(always)]
+pub(crate) fn normalize_or_zero8<F: F8>(v: [F; 3]) -> [F; 3] {
+    let rcp = F::splat(1.0) / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
+    let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+    let zero = F::splat(0.0);
+    [
+        ok.blend(v[0] * rcp, zero),
+        ok.blend(v[1] * rcp, zero),
+        ok.blend(v[2] * rcp, zero),
+    ]
 }
 
 /// The lanes of `bits` (bit `l` = lane `l`) as a float lane mask.

@@ -13,7 +13,7 @@
 use crate::binning::FrameTris;
 use crate::binning::{TileGrid, TileRect};
 use crate::camera::Camera;
-use crate::gbuffer::{GBuffer, GBufferLayout};
+use crate::gbuffer::{normalize_or_zero8, GBuffer, GBufferLayout};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
@@ -559,10 +559,13 @@ fn put_pixels(row: &mut [[u8; 4]], gx: usize, px: [[u8; 4]; 8]) {
 /// light culling keeps: `flat_direct` with no point light in the scene at all. The front end
 /// then computes the colours of the triangles it bins by reference, eight per shader call.
 pub(crate) fn flat_frame(p: &ShadeParams<'_>, layout: GBufferLayout) -> bool {
-    matches!(p.scene.normals, Normals::PerTriangle(_))
-        && !layout.albedo
-        && p.scene.lights.points.is_empty()
-        && p.specular_free
+    flat_unlit(p, layout) && p.scene.lights.points.is_empty()
+}
+
+/// Flat normals, no per-pixel albedo (no texture) and no specular material: each triangle has
+/// one colour wherever the directional lights alone light it.
+fn flat_unlit(p: &ShadeParams<'_>, layout: GBufferLayout) -> bool {
+    matches!(p.scene.normals, Normals::PerTriangle(_)) && !layout.albedo && p.specular_free
 }
 
 /// Whether [`FlatColors`] may shade a frame's tiles: flat normals, no per-pixel
@@ -573,10 +576,7 @@ pub(crate) fn flat_direct(
     lights: &FrameLights,
     layout: GBufferLayout,
 ) -> bool {
-    matches!(p.scene.normals, Normals::PerTriangle(_))
-        && !layout.albedo
-        && !lights.has_points()
-        && p.specular_free
+    flat_unlit(p, layout) && !lights.has_points()
 }
 
 /// The encoded colours of a frame's flat-shaded triangles where [`flat_direct`] holds: what
@@ -648,22 +648,24 @@ impl<'s, 'p> FlatColors<'s, 'p> {
         let scene = p.scene;
         let mut normal = [[0.0f32; 8]; 3];
         let mut mats = [0u16; 8];
-        // `flat_sample`'s normal and material, without the rest of its sample: the face
-        // normals normalized in lanes, with `normalize_or_zero`'s operations in its order.
-        let mut whole = matches!(scene.normals, Normals::PerTriangle(_));
-        if let Normals::PerTriangle(nf) = &scene.normals {
-            for (l, &s) in src.iter().enumerate() {
-                let m = scene.material_of(s);
-                match nf.get(s) {
-                    Some(n) if (m as usize) < scene.materials.len() => {
-                        normal[0][l] = n.x;
-                        normal[1][l] = n.y;
-                        normal[2][l] = n.z;
-                        mats[l] = m as u16;
+        // `flat_sample`'s normal and material, without the rest of its sample.
+        let mut whole = true;
+        match &scene.normals {
+            Normals::PerTriangle(nf) => {
+                for (l, &s) in src.iter().enumerate() {
+                    let m = scene.material_of(s);
+                    match nf.get(s) {
+                        Some(n) if (m as usize) < scene.materials.len() => {
+                            normal[0][l] = n.x;
+                            normal[1][l] = n.y;
+                            normal[2][l] = n.z;
+                            mats[l] = m as u16;
+                        }
+                        _ => whole = false,
                     }
-                    _ => whole = false,
                 }
             }
+            Normals::PerVertex(_) => whole = false,
         }
         if !whole {
             // A triangle or material the scene lacks: one at a time, as the tiles would.
@@ -673,15 +675,7 @@ impl<'s, 'p> FlatColors<'s, 'p> {
             }
             return out;
         }
-        let v = [F::new(normal[0]), F::new(normal[1]), F::new(normal[2])];
-        let rcp = F::splat(1.0) / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
-        let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
-        let zero = F::splat(0.0);
-        let n = [
-            ok.blend(v[0] * rcp, zero),
-            ok.blend(v[1] * rcp, zero),
-            ok.blend(v[2] * rcp, zero),
-        ];
+        let n = normalize_or_zero8([F::new(normal[0]), F::new(normal[1]), F::new(normal[2])]);
         let rgb = lit::<F>(
             p.scene,
             n,
