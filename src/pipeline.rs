@@ -374,6 +374,8 @@ struct TileCtx<'a> {
     scene: &'a Scene,
     layout: GBufferLayout,
     params: ShadeParams<'a>,
+    /// Where [`flat_direct`] holds for the frame: the flat tiles' colours.
+    flat: Option<FlatColors<'a>>,
     lights: &'a FrameLights,
     shading: Shading,
     cluster: bool,
@@ -404,18 +406,19 @@ impl<'a> TileCtx<'a> {
         tris: &'a FrameTris<'a>,
         layout: GBufferLayout,
         opts: &RenderOptions,
+        params: ShadeParams<'a>,
         lights: &'a FrameLights,
         shading: Shading,
         shifts: &'a [[i32; 2]],
         counters: &'a TileCounters,
     ) -> TileCtx<'a> {
-        let scene = tris.scene;
         TileCtx {
             grid,
             tris,
-            scene,
+            scene: tris.scene,
             layout,
-            params: ShadeParams::new(scene, opts.encoding, opts.background),
+            params,
+            flat: flat_direct(&params, lights, layout).then(|| FlatColors::new(params, layout)),
             lights,
             shading,
             cluster: opts.cluster_lights,
@@ -513,7 +516,7 @@ impl Renderer {
         // The tiles' flat colours, from the front end where every flat tile will use them.
         let colors =
             (opts.shading == Shading::Deferred && opts.samples <= 1 && flat_frame(&params, layout))
-                .then(|| FlatColors::new(&params, layout));
+                .then(|| FlatColors::new(params, layout));
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
             let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true, colors)?;
@@ -534,6 +537,7 @@ impl Renderer {
                 &tris,
                 layout,
                 &opts,
+                params,
                 &self.lights,
                 opts.shading,
                 &shifts[..n_shifts],
@@ -632,6 +636,7 @@ impl Renderer {
                 &tris,
                 layout,
                 &opts,
+                ShadeParams::new(scene, opts.encoding, opts.background),
                 &self.lights,
                 Shading::Deferred,
                 &shifts,
@@ -797,7 +802,7 @@ impl Renderer {
         w: u32,
         h: u32,
         drop_uncovered: bool,
-        colors: Option<FlatColors<'_, '_>>,
+        colors: Option<FlatColors<'_>>,
     ) -> Result<(TileGrid, Viewport, usize, FrameStats)> {
         crate::target::validate_size(w, h)?;
         camera.validate()?;
@@ -977,7 +982,7 @@ struct FrontParams<'a> {
     level: Level,
     /// Flat frames ([`flat_frame`]): the colours of the triangles binned by reference are
     /// computed here, eight per shader call, rather than in every tile that draws them.
-    colors: Option<FlatColors<'a, 'a>>,
+    colors: Option<FlatColors<'a>>,
 }
 
 fn front_end(
@@ -1392,21 +1397,18 @@ fn draw_tile<F: F8>(
     match c.shading {
         Shading::Deferred => {
             let mut target = target.filter(|_| !transparent);
-            if let Some(rows) = target.as_deref_mut() {
-                if flat_direct(&c.params, c.lights, c.layout) {
-                    // One colour per triangle: the rasterizer writes the colours themselves,
-                    // so no g-buffer and no per-pixel shading.
-                    let colors = FlatColors::new(&c.params, c.layout);
-                    wk.raster.clear_values(c.far, colors.background());
-                    let mut draw = DrawDepth::<F> {
-                        tris: c.tris,
-                        colors: Some(colors),
-                        lanes: std::marker::PhantomData,
-                    };
-                    draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
-                    flat_values_to_target(&rect, &wk.raster, rows);
-                    return true;
-                }
+            if let (Some(rows), Some(colors)) = (target.as_deref_mut(), c.flat) {
+                // One colour per triangle: the rasterizer writes the colours themselves, so no
+                // g-buffer and no per-pixel shading.
+                wk.raster.clear_values(c.far, colors.background());
+                let mut draw = DrawDepth::<F> {
+                    tris: c.tris,
+                    colors: Some(colors),
+                    lanes: std::marker::PhantomData,
+                };
+                draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
+                flat_values_to_target(&rect, &wk.raster, rows);
+                return true;
             }
             wk.raster.clear_to(c.far);
             let mut draw = DrawDepth::<F> {
@@ -1531,13 +1533,13 @@ trait DrawTri {
 
 /// Deferred shading: depth and visibility only; with `colors`, each triangle's colour in
 /// place of its id.
-struct DrawDepth<'a, 's, 'p, F> {
+struct DrawDepth<'a, 'c, F> {
     tris: &'a FrameTris<'a>,
-    colors: Option<FlatColors<'s, 'p>>,
+    colors: Option<FlatColors<'c>>,
     lanes: std::marker::PhantomData<F>,
 }
 
-impl<F: F8> DrawTri for DrawDepth<'_, '_, '_, F> {
+impl<F: F8> DrawTri for DrawDepth<'_, '_, F> {
     #[inline(always)]
     fn draw(
         &mut self,

@@ -583,15 +583,15 @@ pub(crate) fn flat_direct(
 /// the rasterizer writes into a tile's visibility buffer in place of their ids, so that the
 /// tile's resolve is a copy ([`flat_values_to_target`]).
 #[derive(Clone, Copy)]
-pub(crate) struct FlatColors<'s, 'p> {
-    p: &'s ShadeParams<'p>,
+pub(crate) struct FlatColors<'a> {
+    p: ShadeParams<'a>,
     layout: GBufferLayout,
     any_emissive: bool,
 }
 
-impl<'s, 'p> FlatColors<'s, 'p> {
+impl<'a> FlatColors<'a> {
     /// The colours of the frame shaded with `p` and `layout`.
-    pub fn new(p: &'s ShadeParams<'p>, layout: GBufferLayout) -> Self {
+    pub fn new(p: ShadeParams<'a>, layout: GBufferLayout) -> Self {
         FlatColors {
             p,
             layout,
