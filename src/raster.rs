@@ -535,10 +535,41 @@ impl<F: F8> DepthWrite<'_, F> {
     }
 }
 
+impl<F: F8> DepthWrite<'_, F> {
+    /// [`DepthWrite::write_at`] without branches on the coverage or the depth test (the
+    /// stores write back what was there where no lane passes), for the rows of a column,
+    /// nearly all covered, where a branch per row mispredicted at the column's ends.
+    #[inline(always)]
+    fn write_blind(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) {
+        if self.t.flags & FLAG_ALPHA_TEST != 0 {
+            if cov.any() {
+                self.write_at(at, px0, py, cov, z);
+            }
+            return;
+        }
+        let depth: &mut [f32] = bytemuck::cast_slice_mut(self.depth);
+        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
+        let (Some(d), Some(v)) = (depth.get_mut(at..at + LANES), vis.get_mut(at..at + LANES))
+        else {
+            return;
+        };
+        let (Ok(d), Ok(v)) = (
+            <&mut [f32; LANES]>::try_from(d),
+            <&mut [i32; LANES]>::try_from(v),
+        ) else {
+            return;
+        };
+        let old = F::new(*d);
+        let pass = z.cmp_lt(old).to_bits() & cov;
+        *d = pass.to_bits().blend(z, old).to_array();
+        *v = pass.blend(self.id_v, F::I::new(*v)).to_array();
+    }
+}
+
 impl<F: F8> Rows<F> for DepthWrite<'_, F> {
     #[inline(always)]
     fn row(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F) {
-        self.write_at(slot * LANES, px0, py, cov, z);
+        self.write_blind(slot * LANES, px0, py, cov, z);
     }
 }
 
@@ -782,18 +813,37 @@ fn walk_column<F: F8>(
     let lx = (bx0 - r.x0).min((size - LANES) as i32).max(0);
     let px0 = r.x0 + lx;
     let lane_i = F::I::new(LANE_I);
+    // Rows `dy_lo..=dy_hi` (from `by0`) are the only ones where every edge has a lane of the
+    // column inside it: a row outside them has no coverage, so the loop skips it. The top
+    // and bottom rows of a column's box are often empty (teapot: 40% of the rows walked).
+    let (mut dy_lo, mut dy_hi) = (0i64, h);
+    let mut ek = [0i64; 3];
+    for k in 0..3 {
+        ek[k] = t.edge_at(k, bx0, by0);
+        let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
+        // The edge at the column's best lane, row 0.
+        let m0 = ek[k] + ak.max(0) * w;
+        if m0 + bk.max(0) * h < 0 {
+            return;
+        }
+        if bk > 0 && m0 < 0 {
+            dy_lo = dy_lo.max((bk - 1 - m0) / bk);
+        } else if bk < 0 && m0 + bk * h < 0 {
+            // m0 >= 0 here (else the test above returned).
+            dy_hi = dy_hi.min(m0 / -bk);
+        }
+    }
+    if dy_lo > dy_hi {
+        return;
+    }
     let mut e = [F::I::splat(0); 3];
     let mut step = [F::I::splat(0); 3];
     for k in 0..3 {
-        let ek = t.edge_at(k, bx0, by0);
         let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
-        if ek + ak.max(0) * w + bk.max(0) * h < 0 {
-            return;
-        }
-        if ek + ak.min(0) * w + bk.min(0) * h < 0 {
+        if ek[k] + ak.min(0) * w + bk.min(0) * h < 0 {
             // Lane 0 sits at px0 <= bx0, at most 7 pixels left of the column (see the
             // overflow bound in the module comment).
-            let e0 = (ek + ak * (px0 - bx0) as i64) as i32;
+            let e0 = (ek[k] + ak * (px0 - bx0) as i64 + bk * dy_lo) as i32;
             e[k] = F::I::splat(e0) + lane_i * F::I::splat(t.a[k]);
             step[k] = F::I::splat(t.b[k]);
         }
@@ -804,19 +854,17 @@ fn walk_column<F: F8>(
     let zrow = F::splat(t.z.c) + F::splat(t.z.dx) * fx;
     let (zmin, zmax) = (F::splat(t.zmin), F::splat(t.zmax));
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
-    for py in by0..=by1 {
+    for py in by0 + dy_lo as i32..=by0 + dy_hi as i32 {
         let fy = py as f32 - t.y_ref;
         let zy = F::splat(t.z.dy * fy);
         let row = (py - r.y0) as usize * size + lx as usize;
         let [e0, e1, e2] = e;
         let cov = (e0 | e1 | e2).cmp_gt(F::I::splat(-1)) & in_box;
-        if cov.any() {
-            let mut z = (zrow + zy).max(zmin).min(zmax);
-            if unorm {
-                z = z.round();
-            }
-            f.write_at(row, px0, py, cov, z);
+        let mut z = (zrow + zy).max(zmin).min(zmax);
+        if unorm {
+            z = z.round();
         }
+        f.write_blind(row, px0, py, cov, z);
         for k in 0..3 {
             e[k] = e[k] + step[k];
         }
