@@ -817,12 +817,15 @@ fn walk_column<F: F8>(
     // column inside it: a row outside them has no coverage, so the loop skips it. The top
     // and bottom rows of a column's box are often empty (teapot: 40% of the rows walked).
     let (mut dy_lo, mut dy_hi) = (0i64, h);
-    let mut ek = [0i64; 3];
-    for k in 0..3 {
-        ek[k] = t.edge_at(k, bx0, by0);
+    let ek = [
+        t.edge_at(0, bx0, by0),
+        t.edge_at(1, bx0, by0),
+        t.edge_at(2, bx0, by0),
+    ];
+    for (k, &e_k) in ek.iter().enumerate() {
         let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
         // The edge at the column's best lane, row 0.
-        let m0 = ek[k] + ak.max(0) * w;
+        let m0 = e_k + ak.max(0) * w;
         if m0 + bk.max(0) * h < 0 {
             return;
         }
