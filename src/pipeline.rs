@@ -831,9 +831,14 @@ impl Renderer {
         let n = scene.triangles.len();
         let threads = rayon::current_num_threads().max(1);
         let target_chunks = (4 * threads).min(limits::MAX_CHUNKS);
+        // At least one chunk per thread, even for a small scene: the front end's time is
+        // then shared, and the workers wake while it runs rather than when the tiles are
+        // ready (2 threads, median of paired ratios against chunks of at least 4096 input
+        // triangles: cube 0.89, teapot 0.94, spider 0.94-0.97, transparency_d_tr 0.95).
+        let min_chunk = MIN_CHUNK_INPUT.min(n.div_ceil(threads)).max(1);
         let chunk_size = n
             .div_ceil(target_chunks)
-            .clamp(4096, limits::MAX_CHUNK_INPUT);
+            .clamp(min_chunk, limits::MAX_CHUNK_INPUT);
         let n_chunks = n.div_ceil(chunk_size).max(1);
         if self.chunks.len() < n_chunks {
             self.chunks.resize_with(n_chunks, ChunkBins::default);
@@ -1586,6 +1591,10 @@ impl DrawTri for DrawShaded<'_, '_> {
 /// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie
 /// scattered through the chunk's array, and each costs a cache miss otherwise.
 const PREFETCH_AHEAD: usize = 4;
+
+/// Input triangles per front-end chunk at the least, once the scene has that many per thread:
+/// each chunk costs a counting sort over every tile, and each tile a look at every chunk's bin.
+const MIN_CHUNK_INPUT: usize = 4096;
 
 /// Asks the CPU to start loading `len` bytes at `t` into the cache.
 #[inline(always)]
