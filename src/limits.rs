@@ -36,8 +36,14 @@ pub const DEFAULT_TILE_SIZE: u32 = 64;
 /// first-level cache, and more of the background goes through the plain fill.
 pub const SPARSE_TILE_SIZE: u32 = 32;
 /// Below this many triangles per [`SPARSE_TILE_SIZE`] tile of the target the automatic choice
-/// takes the sparse tile (measured crossover, see README).
+/// takes a smaller tile than [`DEFAULT_TILE_SIZE`] (measured crossover, see README).
 pub const SPARSE_TRIANGLES_PER_TILE: usize = 4;
+/// Tile edge the automatic choice takes between the sparse and the dense scenes.
+pub const MID_TILE_SIZE: u32 = 48;
+/// From this many tenths of a triangle per [`SPARSE_TILE_SIZE`] tile (1.5) up to
+/// [`SPARSE_TRIANGLES_PER_TILE`], the automatic choice takes [`MID_TILE_SIZE`] (measured, see
+/// README).
+pub const MID_TRIANGLE_TENTHS_PER_TILE: usize = 15;
 
 /// A triangle clipped against the six planes (near, far, four guard-band sides) is a convex
 /// polygon of at most 3 + 6 = 9 vertices, which becomes a fan of at most 7 triangles.

@@ -119,20 +119,24 @@ impl Default for RenderOptions {
 }
 
 /// The tile edge for a frame of `triangles` input triangles at `width x height` when
-/// [`RenderOptions::tile_size`] is `None`: [`limits::SPARSE_TILE_SIZE`] (32) while there are
-/// fewer than [`limits::SPARSE_TRIANGLES_PER_TILE`] (4) triangles per 32-pixel tile, else
-/// [`limits::DEFAULT_TILE_SIZE`] (64).
+/// [`RenderOptions::tile_size`] is `None`, by the triangles per 32-pixel tile:
+/// [`limits::SPARSE_TILE_SIZE`] (32) below 1.5, [`limits::MID_TILE_SIZE`] (48) from 1.5 to
+/// below [`limits::SPARSE_TRIANGLES_PER_TILE`] (4), else [`limits::DEFAULT_TILE_SIZE`] (64).
 ///
 /// With few triangles the set-up and binning cost little whatever the tile size, so smaller
 /// tiles win: their buffers stay in the first-level cache and more of the background is
 /// filled without being rasterized (transparency_d_tr at 1080p, 2 threads, 1.01 -> 0.77 ms).
 /// With many, each triangle straddles more tiles and is set up once per tile
-/// (stanford_bunny 5.53 -> 5.99 ms at 32). The image is the same either way.
+/// (stanford_bunny 5.53 -> 5.99 ms at 32). In between, 48 pixels beat both (teapot, spot and
+/// generated meshes of 3,000 to 7,000 triangles, see README). The image is the same either
+/// way.
 pub fn auto_tile_size(triangles: usize, width: u32, height: u32) -> u32 {
     let s = limits::SPARSE_TILE_SIZE;
     let tiles = width.div_ceil(s) as usize * height.div_ceil(s) as usize;
-    if triangles < tiles.saturating_mul(limits::SPARSE_TRIANGLES_PER_TILE) {
+    if triangles.saturating_mul(10) < tiles.saturating_mul(limits::MID_TRIANGLE_TENTHS_PER_TILE) {
         s
+    } else if triangles < tiles.saturating_mul(limits::SPARSE_TRIANGLES_PER_TILE) {
+        limits::MID_TILE_SIZE
     } else {
         limits::DEFAULT_TILE_SIZE
     }
@@ -270,20 +274,23 @@ fn tiles_per_job(tile: u32) -> usize {
 /// gain: medians of 7 paired ratios, 2 threads, 0.91–1.02 in two runs (spider, cube,
 /// transparency_d_tr, suzanne, teapot), one thread 0.96–1.01.
 ///
-/// A slot keeps workers for two tile sizes, so frames that alternate between the automatic
-/// choice's two sizes (a sparse and a dense scene on one renderer) allocate none either.
+/// A slot keeps workers for three tile sizes, so frames that alternate between the automatic
+/// choice's sizes (sparse, middling and dense scenes on one renderer) allocate none either.
 struct Workers {
-    slots: Vec<std::sync::Mutex<[Option<TileWorker>; 2]>>,
+    slots: Vec<std::sync::Mutex<[Option<TileWorker>; WORKER_SIZES]>>,
 }
 
+/// Tile sizes a worker slot keeps a worker for: the automatic choice's three.
+const WORKER_SIZES: usize = 3;
+
 /// A pool thread's locked worker slot.
-type WorkerSlot<'a> = std::sync::MutexGuard<'a, [Option<TileWorker>; 2]>;
+type WorkerSlot<'a> = std::sync::MutexGuard<'a, [Option<TileWorker>; WORKER_SIZES]>;
 
 impl Workers {
     fn new(threads: usize) -> Workers {
         Workers {
             slots: (0..threads.max(1))
-                .map(|_| std::sync::Mutex::new([None, None]))
+                .map(|_| std::sync::Mutex::new(std::array::from_fn(|_| None)))
                 .collect(),
         }
     }
@@ -296,15 +303,14 @@ impl Workers {
         self.slots[i].lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The slot's worker for tiles of `size` pixels; a third size replaces the one used
-    /// longest ago.
+    /// The slot's worker for tiles of `size` pixels, moved to the front; a size the slot
+    /// has no worker for replaces the one used longest ago.
     fn worker<'s>(slot: &'s mut WorkerSlot<'_>, size: usize) -> &'s mut TileWorker {
         let fits = |w: &Option<TileWorker>| w.as_ref().is_some_and(|wk| wk.raster.size() == size);
-        if !fits(&slot[0]) {
-            // The previous size moves to the back; the one before it is dropped if it is
-            // not the size wanted either.
-            slot.swap(0, 1);
-            if !fits(&slot[0]) {
+        match slot.iter().position(fits) {
+            Some(i) => slot[..=i].rotate_right(1),
+            None => {
+                slot.rotate_right(1);
                 slot[0] = Some(TileWorker::new(size));
             }
         }
@@ -1914,14 +1920,18 @@ mod tests {
     use glam::Vec3;
 
     #[test]
-    fn automatic_tile_size_switches_at_four_triangles_per_32_pixel_tile() {
+    fn automatic_tile_size_switches_at_one_and_a_half_and_four_triangles_per_32_pixel_tile() {
         // 1920 x 1080: 60 x 34 = 2,040 tiles of 32 pixels.
         assert_eq!(auto_tile_size(0, 1920, 1080), 32);
-        assert_eq!(auto_tile_size(8_159, 1920, 1080), 32);
+        assert_eq!(auto_tile_size(3_059, 1920, 1080), 32);
+        assert_eq!(auto_tile_size(3_060, 1920, 1080), 48);
+        assert_eq!(auto_tile_size(8_159, 1920, 1080), 48);
         assert_eq!(auto_tile_size(8_160, 1920, 1080), 64);
         assert_eq!(auto_tile_size(1_000_000, 1920, 1080), 64);
         // Partial tiles count as tiles; one 8 x 8 target is one tile.
-        assert_eq!(auto_tile_size(3, 8, 8), 32);
+        assert_eq!(auto_tile_size(1, 8, 8), 32);
+        assert_eq!(auto_tile_size(2, 8, 8), 48);
+        assert_eq!(auto_tile_size(3, 8, 8), 48);
         assert_eq!(auto_tile_size(4, 8, 8), 64);
         assert_eq!(auto_tile_size(usize::MAX, 8192, 8192), 64);
         let fixed = RenderOptions {

@@ -77,18 +77,23 @@ fn warm_frames_allocate_only_the_target_lists() {
 }
 
 #[test]
-fn alternating_sparse_and_dense_scenes_allocate_no_tile_buffers() {
+fn alternating_sparse_middling_and_dense_scenes_allocate_no_tile_buffers() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    // The automatic tile size picks 32 for the sparse cube and 64 for the dense teapot at this
-    // size; a renderer that alternates between them keeps a worker for each.
-    let sparse = support::load_spec(&support::find_model("cube/cube.obj").unwrap());
-    let dense = support::load_spec(&support::find_model("teapot/teapot.obj").unwrap());
-    let (w, h) = (320, 180);
-    assert_ne!(
-        tegula::auto_tile_size(sparse.triangles.len(), w, h),
-        tegula::auto_tile_size(dense.triangles.len(), w, h)
-    );
-    let cams = [support::spec_camera(&sparse), support::spec_camera(&dense)];
+    // At this size the automatic tile size picks 32 for the sparse cube, 48 for the 400
+    // triangles of transparency_d_tr and 64 for the dense teapot; a renderer that alternates
+    // between them keeps a worker for each.
+    let scenes = [
+        "cube/cube.obj",
+        "transparency_d_tr/tr-and-d-issue-43.obj",
+        "teapot/teapot.obj",
+    ]
+    .map(|m| support::load_spec(&support::find_model(m).unwrap()));
+    let (w, h) = (640, 360);
+    let sizes = scenes
+        .each_ref()
+        .map(|s| tegula::auto_tile_size(s.triangles.len(), w, h));
+    assert_eq!(sizes, [32, 48, 64]);
+    let cams = scenes.each_ref().map(support::spec_camera);
     let mut r = Renderer::new(RenderOptions {
         threads: 1,
         ..RenderOptions::default()
@@ -96,8 +101,9 @@ fn alternating_sparse_and_dense_scenes_allocate_no_tile_buffers() {
     .unwrap();
     let mut fb = Framebuffer::new(w, h, false).unwrap();
     let frame = |r: &mut Renderer, fb: &mut Framebuffer| {
-        r.render(&sparse, &cams[0], fb).unwrap();
-        r.render(&dense, &cams[1], fb).unwrap();
+        for (s, c) in scenes.iter().zip(&cams) {
+            r.render(s, c, fb).unwrap();
+        }
     };
     for _ in 0..2 {
         frame(&mut r, &mut fb);
@@ -106,6 +112,6 @@ fn alternating_sparse_and_dense_scenes_allocate_no_tile_buffers() {
     for _ in 0..3 {
         frame(&mut r, &mut fb);
     }
-    let per_frame = (ALLOCATIONS.load(Ordering::Relaxed) - before) as f64 / 6.0;
+    let per_frame = (ALLOCATIONS.load(Ordering::Relaxed) - before) as f64 / 9.0;
     assert!(per_frame <= 1.0, "{per_frame} allocations per frame");
 }
