@@ -28,6 +28,12 @@ pub const NO_TRIANGLE: u32 = u32::MAX;
 const COLUMNS: i32 = 4;
 const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 
+/// How far a column's first and last rows are widened past their f32 estimates
+/// ([`walk_column`]): the quotients that bound a column are at most its height (below `2^8`),
+/// with a relative error below `2^-21`, so an estimate is within `2^-13` of the exact one and
+/// the widened bounds never cut a row with coverage (at worst they keep one without).
+const ROW_EPS: f32 = 1.0 / 1024.0;
+
 /// Blocks of the largest tile, 128 px (8 × 8 pixels each).
 const MAX_BLOCKS: usize = (crate::limits::MAX_TILE_SIZE as usize / LANES).pow(2);
 
@@ -816,40 +822,54 @@ fn walk_column<F: F8>(
     // Rows `dy_lo..=dy_hi` (from `by0`) are the only ones where every edge has a lane of the
     // column inside it: a row outside them has no coverage, so the loop skips it. The top
     // and bottom rows of a column's box are often empty (teapot: 40% of the rows walked).
-    let (mut dy_lo, mut dy_hi) = (0i64, h);
+    // Selects rather than branches: which edges bound the rows, and which are inside the
+    // whole column, is as good as random from one column to the next.
     let ek = [
         t.edge_at(0, bx0, by0),
         t.edge_at(1, bx0, by0),
         t.edge_at(2, bx0, by0),
     ];
+    let mut out = false;
+    let (mut lo, mut hi) = (0.0f32, h as f32);
     for (k, &e_k) in ek.iter().enumerate() {
         let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
         // The edge at the column's best lane, row 0.
         let m0 = e_k + ak.max(0) * w;
-        if m0 + bk.max(0) * h < 0 {
-            return;
-        }
-        if bk > 0 && m0 < 0 {
-            dy_lo = dy_lo.max((bk - 1 - m0) / bk);
-        } else if bk < 0 && m0 + bk * h < 0 {
-            // m0 >= 0 here (else the test above returned).
-            dy_hi = dy_hi.min(m0 / -bk);
+        out |= m0 + bk.max(0) * h < 0;
+        // The row where the best lane crosses the edge: a first row where the edge rises
+        // down the column, a last one where it falls.
+        // Columns of at most 3 rows walk them all: the bound costs more than it skips there
+        // (grid_100k 1.04 with it, 0.93 without, against before the bounds).
+        if h >= 3 {
+            let x = m0 as f32 / if bk == 0 { 1.0 } else { -bk as f32 };
+            lo = lo.max(if bk > 0 { (x - ROW_EPS).ceil() } else { 0.0 });
+            hi = hi.min(if bk < 0 {
+                (x + ROW_EPS).floor()
+            } else {
+                h as f32
+            });
         }
     }
-    if dy_lo > dy_hi {
+    if out || lo > hi {
         return;
     }
+    let (dy_lo, dy_hi) = (lo as i64, hi as i64);
     let mut e = [F::I::splat(0); 3];
     let mut step = [F::I::splat(0); 3];
     for k in 0..3 {
         let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
-        if ek[k] + ak.min(0) * w + bk.min(0) * h < 0 {
-            // Lane 0 sits at px0 <= bx0, at most 7 pixels left of the column (see the
-            // overflow bound in the module comment).
-            let e0 = (ek[k] + ak * (px0 - bx0) as i64 + bk * dy_lo) as i32;
-            e[k] = F::I::splat(e0) + lane_i * F::I::splat(t.a[k]);
-            step[k] = F::I::splat(t.b[k]);
-        }
+        // An edge inside the whole column needs no test (and may not fit 32 bits).
+        let test = ek[k] + ak.min(0) * w + bk.min(0) * h < 0;
+        // Lane 0 sits at px0 <= bx0, at most 7 pixels left of the column (see the overflow
+        // bound in the module comment).
+        let e0 = (ek[k] + ak * (px0 - bx0) as i64 + bk * dy_lo) as i32;
+        let (e0, a, b) = if test {
+            (e0, t.a[k], t.b[k])
+        } else {
+            (0, 0, 0)
+        };
+        e[k] = F::I::splat(e0) + lane_i * F::I::splat(a);
+        step[k] = F::I::splat(b);
     }
     let px = F::I::splat(px0) + lane_i;
     let in_box = px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1));
@@ -1008,6 +1028,56 @@ mod tests {
                                 want_d[at],
                                 "{what} tile {tile} {px},{py}"
                             );
+                        }
+                    }
+                };
+                let mut tr = TileRaster::new(tile as usize);
+                for (id, t) in tris.iter().enumerate() {
+                    tr.draw(&r, t, id as u32, &NoAlphaTest);
+                }
+                check(&tr, "wide");
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::has_avx2() {
+                    let mut tr = TileRaster::new(tile as usize);
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe {
+                        crate::simd::avx2::run(|| {
+                            for (id, t) in tris.iter().enumerate() {
+                                tr.draw_v::<crate::simd::avx2::F>(&r, t, id as u32, &NoAlphaTest);
+                            }
+                        })
+                    };
+                    check(&tr, "avx2");
+                }
+            }
+        }
+    }
+
+    /// Triangles as big as the guard band, one edge across the image and the others thousands
+    /// of pixels away: an edge inside a whole column or block is worth far more than 32 bits
+    /// there, so the walks must leave it untested. The buffers equal the scalar reference's
+    /// for every tile size, in `wide`'s lanes and in AVX2's.
+    #[test]
+    fn guard_band_triangles_match_the_scalar_reference() {
+        let (w, h) = (150u32, 90u32);
+        let vp = Viewport::new(w, h);
+        let g = crate::limits::GUARD_BAND_PX as f32 - 100.0;
+        let tris = [
+            tri(&vp, [(-g, 40.3, 0.4), (g, 47.9, 0.6), (-g, g, 0.5)]),
+            tri(&vp, [(g, -g, 0.3), (63.7, g, 0.3), (90.2, -g, 0.35)]),
+            tri(&vp, [(-g, -g, 0.2), (g, g, 0.7), (-g, g, 0.45)]),
+        ];
+        for tile in [8, 16, 24, 32, 64] {
+            let grid = crate::binning::TileGrid::new(w, h, tile);
+            for i in 0..grid.count() {
+                let r = grid.rect(i);
+                let (want_d, want_v) = reference(&r, tile as usize, &tris);
+                let check = |tr: &TileRaster, what: &str| {
+                    for y in 0..r.h as usize {
+                        for x in 0..r.w as usize {
+                            let at = y * tile as usize + x;
+                            assert_eq!(tr.vis_at(x, y), want_v[at], "{what} tile {tile} {x},{y}");
+                            assert_eq!(tr.depth_at(x, y), want_d[at], "{what} tile {tile}");
                         }
                     }
                 };
