@@ -830,7 +830,7 @@ fn walk_column<F: F8>(
         t.edge_at(2, bx0, by0),
     ];
     let mut out = false;
-    let (mut lo, mut hi) = (0.0f32, h as f32);
+    let (mut dy_lo, mut dy_hi) = (0i64, h);
     for (k, &e_k) in ek.iter().enumerate() {
         let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
         // The edge at the column's best lane, row 0.
@@ -842,18 +842,17 @@ fn walk_column<F: F8>(
         // (grid_100k 1.04 with it, 0.93 without, against before the bounds).
         if h >= 3 {
             let x = m0 as f32 / if bk == 0 { 1.0 } else { -bk as f32 };
-            lo = lo.max(if bk > 0 { (x - ROW_EPS).ceil() } else { 0.0 });
-            hi = hi.min(if bk < 0 {
-                (x + ROW_EPS).floor()
-            } else {
-                h as f32
-            });
+            // Integer selects after the rounding: they compile to conditional moves, where
+            // float ones kept a branch.
+            let first = (x - ROW_EPS).ceil() as i64;
+            let last = (x + ROW_EPS).floor() as i64;
+            dy_lo = dy_lo.max(if bk > 0 { first } else { 0 });
+            dy_hi = dy_hi.min(if bk < 0 { last } else { h });
         }
     }
-    if out || lo > hi {
+    if out || dy_lo > dy_hi {
         return;
     }
-    let (dy_lo, dy_hi) = (lo as i64, hi as i64);
     let mut e = [F::I::splat(0); 3];
     let mut step = [F::I::splat(0); 3];
     for k in 0..3 {
