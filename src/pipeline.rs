@@ -974,6 +974,10 @@ fn validate_cheap(scene: &Scene) -> Result<()> {
     Ok(())
 }
 
+/// Input triangles per front-end chunk at the least, once the scene has that many per thread:
+/// each chunk costs a counting sort over every tile, and each tile a look at every chunk's bin.
+const MIN_CHUNK_INPUT: usize = 4096;
+
 /// What the front end needs besides the scene and the vertices.
 struct FrontParams<'a> {
     vp: Viewport,
@@ -1597,10 +1601,6 @@ impl DrawTri for DrawShaded<'_, '_> {
 /// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie
 /// scattered through the chunk's array, and each costs a cache miss otherwise.
 const PREFETCH_AHEAD: usize = 4;
-
-/// Input triangles per front-end chunk at the least, once the scene has that many per thread:
-/// each chunk costs a counting sort over every tile, and each tile a look at every chunk's bin.
-const MIN_CHUNK_INPUT: usize = 4096;
 
 /// Asks the CPU to start loading `len` bytes at `t` into the cache.
 #[inline(always)]

@@ -5,9 +5,11 @@
 //! an edge is skipped, a block inside all three edges needs no edge test, and the others test
 //! 8 pixels at a time with `wide`'s 8-lane integers. A box less than 32 pixels wide is walked
 //! in columns of 8 instead, one unaligned group of 8 per row, its edge values stepped down the
-//! rows; a box of at most 2×2 pixels is tested pixel by pixel. The visibility buffer keeps the
-//! id of the nearest triangle per pixel; its attributes are interpolated once, afterwards, for
-//! the winner only (see `gbuffer.rs`).
+//! rows, over only the rows where every edge has a lane of the column inside it; a box of at
+//! most 2×2 pixels is tested pixel by pixel. Rows are depth-tested and written without
+//! branching on the result, which is as good as random at a column's ends. The visibility
+//! buffer keeps the id of the nearest triangle per pixel; its attributes are interpolated once,
+//! afterwards, for the winner only (see `gbuffer.rs`).
 //!
 //! Overflow bound: per tile, an edge that is neither trivially inside nor outside of the
 //! triangle's box within the tile has `|value| <= (|a| + |b|) · span`, with `|a|, |b| < 2^22`
@@ -518,30 +520,28 @@ impl<F: F8> DepthWrite<'_, F> {
     /// passed, if any.
     #[inline(always)]
     fn write_at(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) -> Option<F::I> {
-        let depth: &mut [f32] = bytemuck::cast_slice_mut(self.depth);
-        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
-        let (Some(d), Some(v)) = (depth.get_mut(at..at + LANES), vis.get_mut(at..at + LANES))
-        else {
-            return None;
-        };
-        let (Ok(d), Ok(v)) = (
-            <&mut [f32; LANES]>::try_from(d),
-            <&mut [i32; LANES]>::try_from(v),
-        ) else {
-            return None;
-        };
+        let (t, id, alpha, id_v) = (self.t, self.id, self.alpha, self.id_v);
+        let (d, v) = self.group(at)?;
         let old = F::new(*d);
-        let pass = depth_pass(z, old, cov, self.t, self.id, px0, py, self.alpha);
+        let pass = depth_pass(z, old, cov, t, id, px0, py, alpha);
         if pass.none() {
             return None;
         }
         *d = pass.to_bits().blend(z, old).to_array();
-        *v = pass.blend(self.id_v, F::I::new(*v)).to_array();
+        *v = pass.blend(id_v, F::I::new(*v)).to_array();
         Some(pass)
     }
-}
 
-impl<F: F8> DepthWrite<'_, F> {
+    /// The depth and visibility of the 8 pixels from tile-local pixel index `at` on.
+    #[inline(always)]
+    fn group(&mut self, at: usize) -> Option<(&mut [f32; LANES], &mut [i32; LANES])> {
+        let depth: &mut [f32] = bytemuck::cast_slice_mut(self.depth);
+        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
+        let d = depth.get_mut(at..at + LANES)?.try_into().ok()?;
+        let v = vis.get_mut(at..at + LANES)?.try_into().ok()?;
+        Some((d, v))
+    }
+
     /// [`DepthWrite::write_at`] without branches on the coverage or the depth test (the
     /// stores write back what was there where no lane passes), for the rows of a column,
     /// nearly all covered, where a branch per row mispredicted at the column's ends.
@@ -553,22 +553,14 @@ impl<F: F8> DepthWrite<'_, F> {
             }
             return;
         }
-        let depth: &mut [f32] = bytemuck::cast_slice_mut(self.depth);
-        let vis: &mut [i32] = bytemuck::cast_slice_mut(self.vis);
-        let (Some(d), Some(v)) = (depth.get_mut(at..at + LANES), vis.get_mut(at..at + LANES))
-        else {
-            return;
-        };
-        let (Ok(d), Ok(v)) = (
-            <&mut [f32; LANES]>::try_from(d),
-            <&mut [i32; LANES]>::try_from(v),
-        ) else {
+        let id_v = self.id_v;
+        let Some((d, v)) = self.group(at) else {
             return;
         };
         let old = F::new(*d);
         let pass = z.cmp_lt(old).to_bits() & cov;
         *d = pass.to_bits().blend(z, old).to_array();
-        *v = pass.blend(self.id_v, F::I::new(*v)).to_array();
+        *v = pass.blend(id_v, F::I::new(*v)).to_array();
     }
 }
 
@@ -836,11 +828,11 @@ fn walk_column<F: F8>(
         // The edge at the column's best lane, row 0.
         let m0 = e_k + ak.max(0) * w;
         out |= m0 + bk.max(0) * h < 0;
-        // The row where the best lane crosses the edge: a first row where the edge rises
-        // down the column, a last one where it falls.
         // Columns of at most 3 rows walk them all: the bound costs more than it skips there
         // (grid_100k 1.04 with it, 0.93 without, against before the bounds).
         if h >= 3 {
+            // The row where the best lane crosses the edge: a first row where the edge
+            // rises down the column, a last one where it falls.
             let x = m0 as f32 / if bk == 0 { 1.0 } else { -bk as f32 };
             // Integer selects after the rounding: they compile to conditional moves, where
             // float ones kept a branch.
