@@ -961,6 +961,51 @@ mod tests {
         (depth, vis)
     }
 
+    /// Draws `tris` into every tile of a `w × h` target, for each tile size, in `wide`'s lanes
+    /// and (where the CPU has it) AVX2's, and asserts every pixel's depth and id equal the
+    /// scalar reference's.
+    fn assert_tiles_match_reference(w: u32, h: u32, tiles: &[u32], tris: &[TriSetup]) {
+        for &tile in tiles {
+            let grid = crate::binning::TileGrid::new(w, h, tile);
+            for i in 0..grid.count() {
+                let r = grid.rect(i);
+                let (want_d, want_v) = reference(&r, tile as usize, tris);
+                let check = |tr: &TileRaster, what: &str| {
+                    for y in 0..r.h as usize {
+                        for x in 0..r.w as usize {
+                            let at = y * tile as usize + x;
+                            let (px, py) = (r.x0 + x as i32, r.y0 + y as i32);
+                            assert_eq!(tr.vis_at(x, y), want_v[at], "{what} tile {tile} {px},{py}");
+                            assert_eq!(
+                                tr.depth_at(x, y),
+                                want_d[at],
+                                "{what} tile {tile} {px},{py}"
+                            );
+                        }
+                    }
+                };
+                let mut tr = TileRaster::new(tile as usize);
+                for (id, t) in tris.iter().enumerate() {
+                    tr.draw(&r, t, id as u32, &NoAlphaTest);
+                }
+                check(&tr, "wide");
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::has_avx2() {
+                    let mut tr = TileRaster::new(tile as usize);
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe {
+                        crate::simd::avx2::run(|| {
+                            for (id, t) in tris.iter().enumerate() {
+                                tr.draw_v::<crate::simd::avx2::F>(&r, t, id as u32, &NoAlphaTest);
+                            }
+                        })
+                    };
+                    check(&tr, "avx2");
+                }
+            }
+        }
+    }
+
     /// Overlapping triangles of every box width the tile walks tell apart (1 to 2 pixels,
     /// the 8-pixel columns up to 32, the blocks beyond), at odd sub-pixel positions, against
     /// tiles of 8 to 128 pixels, partial edge tiles included (the column path shifts its group
@@ -1003,45 +1048,7 @@ mod tests {
             })
             .collect();
         assert!(tris.len() > 250, "{} triangles set up", tris.len());
-        for tile in [8, 16, 32, 64, 128] {
-            let grid = crate::binning::TileGrid::new(w, h, tile);
-            for i in 0..grid.count() {
-                let r = grid.rect(i);
-                let (want_d, want_v) = reference(&r, tile as usize, &tris);
-                let check = |tr: &TileRaster, what: &str| {
-                    for y in 0..r.h as usize {
-                        for x in 0..r.w as usize {
-                            let at = y * tile as usize + x;
-                            let (px, py) = (r.x0 + x as i32, r.y0 + y as i32);
-                            assert_eq!(tr.vis_at(x, y), want_v[at], "{what} tile {tile} {px},{py}");
-                            assert_eq!(
-                                tr.depth_at(x, y),
-                                want_d[at],
-                                "{what} tile {tile} {px},{py}"
-                            );
-                        }
-                    }
-                };
-                let mut tr = TileRaster::new(tile as usize);
-                for (id, t) in tris.iter().enumerate() {
-                    tr.draw(&r, t, id as u32, &NoAlphaTest);
-                }
-                check(&tr, "wide");
-                #[cfg(target_arch = "x86_64")]
-                if crate::simd::has_avx2() {
-                    let mut tr = TileRaster::new(tile as usize);
-                    // SAFETY: the CPU has AVX2 (checked above).
-                    unsafe {
-                        crate::simd::avx2::run(|| {
-                            for (id, t) in tris.iter().enumerate() {
-                                tr.draw_v::<crate::simd::avx2::F>(&r, t, id as u32, &NoAlphaTest);
-                            }
-                        })
-                    };
-                    check(&tr, "avx2");
-                }
-            }
-        }
+        assert_tiles_match_reference(w, h, &[8, 16, 32, 64, 128], &tris);
     }
 
     /// Triangles as big as the guard band, one edge across the image and the others thousands
@@ -1058,40 +1065,7 @@ mod tests {
             tri(&vp, [(g, -g, 0.3), (63.7, g, 0.3), (90.2, -g, 0.35)]),
             tri(&vp, [(-g, -g, 0.2), (g, g, 0.7), (-g, g, 0.45)]),
         ];
-        for tile in [8, 16, 24, 32, 64] {
-            let grid = crate::binning::TileGrid::new(w, h, tile);
-            for i in 0..grid.count() {
-                let r = grid.rect(i);
-                let (want_d, want_v) = reference(&r, tile as usize, &tris);
-                let check = |tr: &TileRaster, what: &str| {
-                    for y in 0..r.h as usize {
-                        for x in 0..r.w as usize {
-                            let at = y * tile as usize + x;
-                            assert_eq!(tr.vis_at(x, y), want_v[at], "{what} tile {tile} {x},{y}");
-                            assert_eq!(tr.depth_at(x, y), want_d[at], "{what} tile {tile}");
-                        }
-                    }
-                };
-                let mut tr = TileRaster::new(tile as usize);
-                for (id, t) in tris.iter().enumerate() {
-                    tr.draw(&r, t, id as u32, &NoAlphaTest);
-                }
-                check(&tr, "wide");
-                #[cfg(target_arch = "x86_64")]
-                if crate::simd::has_avx2() {
-                    let mut tr = TileRaster::new(tile as usize);
-                    // SAFETY: the CPU has AVX2 (checked above).
-                    unsafe {
-                        crate::simd::avx2::run(|| {
-                            for (id, t) in tris.iter().enumerate() {
-                                tr.draw_v::<crate::simd::avx2::F>(&r, t, id as u32, &NoAlphaTest);
-                            }
-                        })
-                    };
-                    check(&tr, "avx2");
-                }
-            }
-        }
+        assert_tiles_match_reference(w, h, &[8, 16, 24, 32, 64], &tris);
     }
 
     #[test]
