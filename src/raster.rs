@@ -543,8 +543,9 @@ impl<F: F8> DepthWrite<'_, F> {
     }
 
     /// [`DepthWrite::write_at`] without branches on the coverage or the depth test (the
-    /// stores write back what was there where no lane passes), for the rows of a column,
-    /// nearly all covered, where a branch per row mispredicted at the column's ends.
+    /// stores write back what was there where no lane passes), for the rows of columns,
+    /// nearly all covered, where a branch per row mispredicted at the column's ends, and of
+    /// blocks (which skip the rows without coverage themselves).
     #[inline(always)]
     fn write_blind(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) {
         if self.t.flags & FLAG_ALPHA_TEST != 0 {
