@@ -1120,10 +1120,7 @@ fn front_end_impl<F: F8>(
                             .expect("a plain lane's indices were checked");
                         raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
                     };
-                    bin_by_ref(chunk, &fp.grid, f.slack, src + l, b, setup);
-                    if fp.colors.is_some() {
-                        chunk.pending.push((src + l) as u32);
-                    }
+                    bin_by_ref(chunk, fp, f.slack, src + l, b, setup);
                 }
                 Verdict::Uncovered => f.st.uncovered += 1,
                 Verdict::Rejected(e) => f.st.count(e),
@@ -1175,20 +1172,24 @@ impl FrontStats {
 
 /// Bins source triangle `src`, classified with pixel box `bbox`, by reference. Its raster
 /// set-up (`setup`) is made only for a box spanning several tiles, to skip those its edges
-/// miss.
+/// miss. In a flat frame it also joins the chunk's triangles whose colours are pending.
 #[inline(always)]
 fn bin_by_ref(
     chunk: &mut ChunkBins,
-    grid: &TileGrid,
+    fp: &FrontParams<'_>,
     slack: i32,
     src: usize,
     bbox: [i32; 4],
     setup: impl FnOnce() -> TriSetup,
 ) {
+    let grid = &fp.grid;
     let one_tile = grid.tile_of(bbox[0]) == grid.tile_of(bbox[2])
         && grid.tile_of(bbox[1]) == grid.tile_of(bbox[3]);
     let t = if one_tile { None } else { Some(setup()) };
     chunk.push_source(src as u32, bbox, t.as_ref(), grid, slack);
+    if fp.colors.is_some() {
+        chunk.pending.push(src as u32);
+    }
 }
 
 /// The front end of source triangle `src` alone: validation, the trivial reject against the
@@ -1243,10 +1244,7 @@ fn front_one<F: F8>(
             Ok(c) if fp.drop_uncovered && !covers_a_centre(&c, vp) => st.uncovered += 1,
             Ok(c) => {
                 st.setup += 1;
-                bin_by_ref(chunk, grid, slack, src, c.bbox, || raster_setup(&c, vp, 0));
-                if fp.colors.is_some() {
-                    chunk.pending.push(src as u32);
-                }
+                bin_by_ref(chunk, fp, slack, src, c.bbox, || raster_setup(&c, vp, 0));
             }
             Err(e) => st.count(e),
         }
