@@ -555,14 +555,21 @@ impl<F: F8> DepthWrite<'_, F> {
             return;
         }
         let id_v = self.id_v;
-        let Some((d, v)) = self.group(at) else {
-            return;
-        };
-        let old = F::new(*d);
-        let pass = z.cmp_lt(old).to_bits() & cov;
-        *d = pass.to_bits().blend(z, old).to_array();
-        *v = pass.blend(id_v, F::I::new(*v)).to_array();
+        if let Some((d, v)) = self.group(at) {
+            store_blind(d, v, id_v, cov, z);
+        }
     }
+}
+
+/// The depth test `LESS` of `z` in the lanes `cov` against `d`, and the depth and id `id_v`
+/// stores where it passes, without a branch: where no lane passes they write back what was
+/// there.
+#[inline(always)]
+fn store_blind<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], id_v: F::I, cov: F::I, z: F) {
+    let old = F::new(*d);
+    let pass = z.cmp_lt(old).to_bits() & cov;
+    *d = pass.to_bits().blend(z, old).to_array();
+    *v = pass.blend(id_v, F::I::new(*v)).to_array();
 }
 
 impl<F: F8> Rows<F> for DepthWrite<'_, F> {
@@ -864,25 +871,62 @@ fn walk_column<F: F8>(
         step[k] = F::I::splat(b);
     }
     let px = F::I::splat(px0) + lane_i;
-    let in_box = px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1));
+    // The sign bit in the lanes outside the box, so that one OR with the edges marks them
+    // uncovered (an AND with a box mask compiled to a pack and an unpack per row).
+    let out_box = !(px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1)))
+        & F::I::splat(i32::MIN);
     let fx = F::from_i32(px) - F::splat(t.x_ref);
     let zrow = F::splat(t.z.c) + F::splat(t.z.dx) * fx;
-    let (zmin, zmax) = (F::splat(t.zmin), F::splat(t.zmax));
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
-    for py in by0 + dy_lo as i32..=by0 + dy_hi as i32 {
-        let fy = py as f32 - t.y_ref;
-        let zy = F::splat(t.z.dy * fy);
-        let row = (py - r.y0) as usize * size + lx as usize;
-        let [e0, e1, e2] = e;
-        let cov = (e0 | e1 | e2).cmp_gt(F::I::splat(-1)) & in_box;
-        let mut z = (zrow + zy).max(zmin).min(zmax);
-        if unorm {
-            z = z.round();
+    let py0 = by0 + dy_lo as i32;
+    if t.flags & FLAG_ALPHA_TEST != 0 {
+        for py in py0..=by0 + dy_hi as i32 {
+            let [e0, e1, e2] = e;
+            let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
+            let row = (py - r.y0) as usize * size + lx as usize;
+            f.write_blind(row, px0, py, cov, column_depth(t, zrow, py, unorm));
+            for k in 0..3 {
+                e[k] = e[k] + step[k];
+            }
         }
-        f.write_blind(row, px0, py, cov, z);
+        return;
+    }
+    // The column's rows as exact rows of the tile buffers, so the loop indexes them without a
+    // bounds check per row (the column's `lx + 8 <= size` is the same for every row).
+    let first = (py0 - r.y0) as usize * size;
+    let depth: &mut [f32] = bytemuck::cast_slice_mut(f.depth);
+    let vis: &mut [i32] = bytemuck::cast_slice_mut(f.vis);
+    let (Some(depth), Some(vis)) = (depth.get_mut(first..), vis.get_mut(first..)) else {
+        return;
+    };
+    let rows = depth.chunks_exact_mut(size).zip(vis.chunks_exact_mut(size));
+    let lanes = lx as usize..lx as usize + LANES;
+    for (py, (d, v)) in (py0..=by0 + dy_hi as i32).zip(rows) {
+        let (Some(d), Some(v)) = (d.get_mut(lanes.clone()), v.get_mut(lanes.clone())) else {
+            return;
+        };
+        let (Ok(d), Ok(v)) = (d.try_into(), v.try_into()) else {
+            return;
+        };
+        let [e0, e1, e2] = e;
+        let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
+        store_blind(d, v, f.id_v, cov, column_depth(t, zrow, py, unorm));
         for k in 0..3 {
             e[k] = e[k] + step[k];
         }
+    }
+}
+
+/// The depths of row `py` of a column, given the lanes' `c + dx · fx` of the depth plane
+/// (`zrow`): [`TriSetup::depth_at`]'s operations in its order, 8 lanes at a time.
+#[inline(always)]
+fn column_depth<F: F8>(t: &TriSetup, zrow: F, py: i32, unorm: bool) -> F {
+    let fy = py as f32 - t.y_ref;
+    let z = (zrow + F::splat(t.z.dy * fy)).clamp_num(F::splat(t.zmin), F::splat(t.zmax));
+    if unorm {
+        z.round()
+    } else {
+        z
     }
 }
 

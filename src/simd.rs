@@ -37,6 +37,9 @@ pub(crate) trait F8:
     fn max(self, rhs: Self) -> Self;
     /// `self > rhs ? rhs : self` per lane.
     fn min(self, rhs: Self) -> Self;
+    /// `self.max(lo).min(hi)` for bounds that are not NaN, which needs none of `max`'s and
+    /// `min`'s NaN handling of `rhs` (a blend each, per call).
+    fn clamp_num(self, lo: Self, hi: Self) -> Self;
     /// Correctly rounded square root.
     fn sqrt(self) -> Self;
     /// Round to nearest, ties to even (lanes beyond `i32` unchanged).
@@ -137,6 +140,10 @@ impl F8 for f32x8 {
     #[inline(always)]
     fn min(self, rhs: Self) -> Self {
         f32x8::min(self, rhs)
+    }
+    #[inline(always)]
+    fn clamp_num(self, lo: Self, hi: Self) -> Self {
+        f32x8::min(f32x8::max(self, lo), hi)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -447,6 +454,12 @@ pub(crate) mod avx2 {
             rhs.is_nan()
                 .blend(self, F(avx!(_mm256_min_ps(self.0, rhs.0))))
         }
+        // With `lo` and `hi` not NaN, `max`'s and `min`'s blends keep what the instructions
+        // return.
+        #[inline(always)]
+        fn clamp_num(self, lo: F, hi: F) -> F {
+            F(avx!(_mm256_min_ps(_mm256_max_ps(self.0, lo.0), hi.0)))
+        }
         #[inline(always)]
         fn sqrt(self) -> F {
             F(avx!(_mm256_sqrt_ps(self.0)))
@@ -644,6 +657,8 @@ mod tests {
         let (x, y) = (F::new(a), F::new(b));
         let i = |v: F::I| v.to_array().map(|l| l as u32);
         let xi = x.to_bits();
+        // Bounds without NaN, as `clamp_num` requires (x may be anything).
+        let lo = y.is_finite().blend(y, F::splat(-1.0));
         vec![
             bits((x + y).to_array()),
             bits((x - y).to_array()),
@@ -651,6 +666,7 @@ mod tests {
             bits((x / y).to_array()),
             bits(x.max(y).to_array()),
             bits(x.min(y).to_array()),
+            bits(x.clamp_num(lo, lo.max(F::splat(0.5))).to_array()),
             bits(x.sqrt().to_array()),
             bits(x.round().to_array()),
             i(x.trunc_int()),
