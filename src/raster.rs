@@ -740,8 +740,6 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
     let lx0 = (bx0 - r.x0) & !7;
     let ly0 = (by0 - r.y0) & !7;
     let (lx1, ly1) = (bx1 - r.x0, by1 - r.y0);
-    let zmin = F::splat(t.zmin);
-    let zmax = F::splat(t.zmax);
     let zc = F::splat(t.z.c);
     let zdx = F::splat(t.z.dx);
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
@@ -770,6 +768,8 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
                 let px0 = r.x0 + bx;
                 let px = F::I::splat(px0) + lane_i;
                 let in_box = px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1));
+                // The sign bit outside the box, ORed with the edges (see `walk_column`).
+                let out_box = !in_box & F::I::splat(i32::MIN);
                 let fx = F::from_i32(px) - F::splat(t.x_ref);
                 let zrow = zc + zdx * fx;
                 let g = (bx as usize) / LANES;
@@ -782,17 +782,13 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
                         let e1 = F::I::splat(e_blk[1] + b[1] * dr) + lane_a[1];
                         let e2 = F::I::splat(e_blk[2] + b[2] * dr) + lane_a[2];
                         // All three >= 0 exactly when their OR has no sign bit.
-                        (e0 | e1 | e2).cmp_gt(F::I::splat(-1)) & in_box
+                        (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1))
                     };
                     if cov.none() {
                         continue;
                     }
                     let py = r.y0 + row;
-                    let fy = py as f32 - t.y_ref;
-                    let mut z = (zrow + F::splat(t.z.dy * fy)).max(zmin).min(zmax);
-                    if unorm {
-                        z = z.round();
-                    }
+                    let z = row_depth(t, zrow, py, unorm);
                     f.row(row as usize * gpr + g, px0, py, cov, z);
                 }
             }
@@ -884,7 +880,7 @@ fn walk_column<F: F8>(
             let [e0, e1, e2] = e;
             let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
             let row = (py - r.y0) as usize * size + lx as usize;
-            f.write_blind(row, px0, py, cov, column_depth(t, zrow, py, unorm));
+            f.write_blind(row, px0, py, cov, row_depth(t, zrow, py, unorm));
             for k in 0..3 {
                 e[k] = e[k] + step[k];
             }
@@ -910,17 +906,17 @@ fn walk_column<F: F8>(
         };
         let [e0, e1, e2] = e;
         let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
-        store_blind(d, v, f.id_v, cov, column_depth(t, zrow, py, unorm));
+        store_blind(d, v, f.id_v, cov, row_depth(t, zrow, py, unorm));
         for k in 0..3 {
             e[k] = e[k] + step[k];
         }
     }
 }
 
-/// The depths of row `py` of a column, given the lanes' `c + dx · fx` of the depth plane
+/// The depths of 8 pixels of row `py` (a block's or a column's), given the lanes' `c + dx · fx` of the depth plane
 /// (`zrow`): [`TriSetup::depth_at`]'s operations in its order, 8 lanes at a time.
 #[inline(always)]
-fn column_depth<F: F8>(t: &TriSetup, zrow: F, py: i32, unorm: bool) -> F {
+fn row_depth<F: F8>(t: &TriSetup, zrow: F, py: i32, unorm: bool) -> F {
     let fy = py as f32 - t.y_ref;
     let z = (zrow + F::splat(t.z.dy * fy)).clamp_num(F::splat(t.zmin), F::splat(t.zmax));
     if unorm {
