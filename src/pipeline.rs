@@ -12,8 +12,8 @@ use crate::binning::{stored_id, ChunkBins, FrameTris, FrontStats, TileGrid, Tile
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
-use crate::gbuffer::TriData;
 use crate::gbuffer::{GBuffer, GBufferLayout};
+use crate::gbuffer::{NormalPlanes, TriData};
 use crate::limits;
 use crate::raster::{count_coverage, mark_partial, AlphaTest, DepthBound, TileRaster};
 use crate::raycast::Bvh;
@@ -1586,11 +1586,12 @@ impl DrawTri for DrawShaded<'_, '_> {
             return;
         };
         let data = TriData::new(c.scene, c.layout, attr.src as usize);
+        let np = data.normal_planes(&attr);
         let (color, lights, size) = (&mut *self.color, self.lights, self.size);
         raster.draw_each(rect, t, id, c.tris, |x, y| {
             color.set(
                 y * size + x,
-                shade_fragment(c, lights, &attr, &data, rect, x, y),
+                shade_fragment(c, lights, &attr, &data, &np, rect, x, y),
             );
         });
     }
@@ -1621,17 +1622,19 @@ pub(crate) fn prefetch<T>(t: &T) {
 
 /// Forward shading of one fragment of a set-up triangle at tile-local `(x, y)`.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn shade_fragment(
     c: &TileCtx<'_>,
     lights: &TileLights,
     attr: &crate::setup::TriAttr,
     data: &TriData<'_>,
+    np: &NormalPlanes,
     rect: &TileRect,
     x: usize,
     y: usize,
 ) -> [f32; 4] {
     let (px, py) = (rect.x0 + x as i32, rect.y0 + y as i32);
-    let s = data.sample_px(attr, px, py);
+    let s = data.sample_px(attr, np, px, py);
     let w = s.view_depth;
     let list = if c.layout.view_depth {
         lights.for_depth(w)
@@ -1717,9 +1720,10 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
         let opacity = c.scene.materials[c.scene.material_of(attr.src as usize) as usize].opacity;
         let id = stored_id(ci as usize, l);
         let data = TriData::new(c.scene, c.layout, attr.src as usize);
+        let np = data.normal_planes(attr);
         let (color, lights) = (&mut wk.color, &wk.lights);
         wk.raster.test_each(rect, &tri, id, c.tris, |x, y, _| {
-            let src = shade_fragment(c, lights, attr, &data, rect, x, y);
+            let src = shade_fragment(c, lights, attr, &data, &np, rect, x, y);
             let i = y * size + x;
             let dst = color.get(i);
             let under = if dst[3] > 0.0 {
