@@ -83,10 +83,12 @@ pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -
     encode8(Encoding::Linear, [load(r), load(g), load(b)], covered, bg)
 }
 
-/// `round(clamp(c, 0, 1) · 255)` per lane, as [`Encoding::Linear`] encodes.
+/// `round(clamp(c, 0, 1) · 255)` per lane, as [`Encoding::Linear`] encodes. A NaN lane gives
+/// 0 whichever lane `clamp_num` keeps for it: 0, or NaN, which truncates to 0.
 #[inline(always)]
 fn unorm8<F: F8>(c: F) -> F::I {
-    (F::splat(0.0).max(c).min(F::splat(1.0)) * F::splat(255.0) + F::splat(0.5)).trunc_int()
+    let c = c.clamp_num(F::splat(0.0), F::splat(1.0));
+    (c * F::splat(255.0) + F::splat(0.5)).trunc_int()
 }
 
 /// [`Encoding::encode`] of 8 pixels: RGBA8 with alpha 255 where `covered` (a lane mask), `bg`
