@@ -46,6 +46,10 @@ pub(crate) trait F8:
     fn round(self) -> Self;
     /// Truncation to `i32`: NaN gives 0, too large gives `i32::MAX`, too small `i32::MIN`.
     fn trunc_int(self) -> Self::I;
+    /// [`F8::trunc_int`] of lanes known to lie strictly between `-2^31` and `2^31`, without
+    /// its NaN and overflow fix-ups; a lane outside that range (or NaN) gives an unspecified
+    /// value.
+    fn trunc_int_in_range(self) -> Self::I;
     /// Integer lanes converted (rounded) to `f32`.
     fn from_i32(v: Self::I) -> Self;
     /// Lane mask of `self < rhs` (false for NaN).
@@ -155,6 +159,10 @@ impl F8 for f32x8 {
     }
     #[inline(always)]
     fn trunc_int(self) -> i32x8 {
+        f32x8::trunc_int(self)
+    }
+    #[inline(always)]
+    fn trunc_int_in_range(self) -> i32x8 {
         f32x8::trunc_int(self)
     }
     #[inline(always)]
@@ -485,6 +493,10 @@ pub(crate) mod avx2 {
             I(avx!(_mm256_xor_si256(flip.to_bits().0, t.0)))
         }
         #[inline(always)]
+        fn trunc_int_in_range(self) -> I {
+            I(avx!(_mm256_cvttps_epi32(self.0)))
+        }
+        #[inline(always)]
         fn from_i32(v: I) -> F {
             F(avx!(_mm256_cvtepi32_ps(v.0)))
         }
@@ -670,6 +682,8 @@ mod tests {
             bits(x.sqrt().to_array()),
             bits(x.round().to_array()),
             i(x.trunc_int()),
+            i(x.clamp_num(F::splat(-1e9), F::splat(1e9))
+                .trunc_int_in_range()),
             bits(F::from_i32(xi).to_array()),
             bits(x.cmp_lt(y).to_array()),
             bits(x.cmp_gt(y).to_array()),

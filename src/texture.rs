@@ -83,12 +83,13 @@ pub fn encode_linear8(r: &[f32], g: &[f32], b: &[f32], a: &[f32], bg: [u8; 4]) -
     encode8(Encoding::Linear, [load(r), load(g), load(b)], covered, bg)
 }
 
-/// `round(clamp(c, 0, 1) · 255)` per lane, as [`Encoding::Linear`] encodes. A NaN lane gives
-/// 0 whichever lane `clamp_num` keeps for it: 0, or NaN, which truncates to 0.
+/// `round(clamp(c, 0, 1) · 255)` per lane, as [`Encoding::Linear`] encodes. The clamped value
+/// is in range for the plain truncation. A NaN lane gives 0: `clamp_num` keeps 0 for it where
+/// the instructions are `maxps`/`minps`, and elsewhere `wide`'s truncation turns NaN into 0.
 #[inline(always)]
 fn unorm8<F: F8>(c: F) -> F::I {
     let c = c.clamp_num(F::splat(0.0), F::splat(1.0));
-    (c * F::splat(255.0) + F::splat(0.5)).trunc_int()
+    (c * F::splat(255.0) + F::splat(0.5)).trunc_int_in_range()
 }
 
 /// [`Encoding::encode`] of 8 pixels: RGBA8 with alpha 255 where `covered` (a lane mask), `bg`
