@@ -493,8 +493,9 @@ impl<'a> TriData<'a> {
     ///
     /// Why planes: the normal `Σ nᵢ·βᵢ` is that sum divided by `q`, and a positive scale does
     /// not change a direction, so the normal needs neither the division by `q` nor the weights
-    /// per pixel: three plane evaluations and the normalization (the 8-wide fill ran 5-10%
-    /// faster per frame on smooth meshes than with the weights).
+    /// per pixel: three plane evaluations and the normalization (frames of small smooth
+    /// meshes ran 3-7% faster than with the weights: suzanne, cornell_box_sphere,
+    /// transparency_d_tr, spider).
     #[inline]
     pub fn normal_planes(&self, a: &TriAttr) -> NormalPlanes {
         let n = self.normals;
@@ -916,8 +917,11 @@ mod tests {
         }
     }
 
+    /// A flat triangle (the scene has no vertex normals), whose normal is not interpolated,
+    /// so `sample_px` equals `sample` at the pixel's weights to the bit; a smooth one's normal
+    /// differs by rounding (`normal_planes_give_the_weighted_normal_in_both_paths`).
     #[test]
-    fn sample_px_is_sample_at_the_pixels_weights_and_lod() {
+    fn sample_px_of_a_flat_triangle_is_sample_at_the_pixels_weights_and_lod() {
         let tc = [Vec2::ZERO, Vec2::new(8.0, 0.0), Vec2::new(0.0, 8.0)];
         let s = scene(64, tc);
         let a = perspective_attr();

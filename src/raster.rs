@@ -875,6 +875,8 @@ fn walk_column<F: F8>(
     let zrow = F::splat(t.z.c) + F::splat(t.z.dx) * fx;
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
     let py0 = by0 + dy_lo as i32;
+    // Cut-outs: a loop of their own, through the lane-by-lane alpha test (one merged with
+    // the loop below cost spider and suzanne 12% more instructions per frame).
     if t.flags & FLAG_ALPHA_TEST != 0 {
         for py in py0..=by0 + dy_hi as i32 {
             let [e0, e1, e2] = e;
@@ -913,8 +915,9 @@ fn walk_column<F: F8>(
     }
 }
 
-/// The depths of 8 pixels of row `py` (a block's or a column's), given the lanes' `c + dx · fx` of the depth plane
-/// (`zrow`): [`TriSetup::depth_at`]'s operations in its order, 8 lanes at a time.
+/// The depths of 8 pixels of row `py` (a block's or a column's), given the lanes'
+/// `c + dx · fx` of the depth plane (`zrow`): [`TriSetup::depth_at`]'s operations in its
+/// order, 8 lanes at a time.
 #[inline(always)]
 fn row_depth<F: F8>(t: &TriSetup, zrow: F, py: i32, unorm: bool) -> F {
     let fy = py as f32 - t.y_ref;
