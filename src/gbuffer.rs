@@ -444,6 +444,19 @@ impl<'a> TriData<'a> {
         }
     }
 
+    /// [`TriData::new`] of set-up `a`'s source triangle, with its [`TriData::normal_planes`]
+    /// under `a`: what [`TriData::sample_px`] needs of it.
+    #[inline(always)]
+    pub fn with_planes(
+        scene: &'a Scene,
+        layout: GBufferLayout,
+        a: &TriAttr,
+    ) -> (TriData<'a>, NormalPlanes) {
+        let d = TriData::new(scene, layout, a.src as usize);
+        let np = d.normal_planes(a);
+        (d, np)
+    }
+
     /// The surface attributes at weights `b` and view depth `w`, the normal as the weighted
     /// sum of the corners' (the ray caster's path, which has weights but no screen-space
     /// planes; the rasterizer's paths sample through [`TriData::sample_px`], whose normal
@@ -785,8 +798,7 @@ impl<'a> AttrCache<'a> {
                     .and_then(|src| flat_sample(scene, layout, src as usize));
             } else {
                 self.attr[k] = tris.attr(id).map(|a| {
-                    let d = TriData::new(scene, layout, a.src as usize);
-                    let np = d.normal_planes(&a);
+                    let (d, np) = TriData::with_planes(scene, layout, &a);
                     (a, d, np)
                 });
             }

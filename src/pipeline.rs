@@ -1585,8 +1585,7 @@ impl DrawTri for DrawShaded<'_, '_> {
         let Some(attr) = c.tris.attr(id) else {
             return;
         };
-        let data = TriData::new(c.scene, c.layout, attr.src as usize);
-        let np = data.normal_planes(&attr);
+        let (data, np) = TriData::with_planes(c.scene, c.layout, &attr);
         let (color, lights, size) = (&mut *self.color, self.lights, self.size);
         raster.draw_each(rect, t, id, c.tris, |x, y| {
             color.set(
@@ -1719,8 +1718,7 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
         let attr = &attr;
         let opacity = c.scene.materials[c.scene.material_of(attr.src as usize) as usize].opacity;
         let id = stored_id(ci as usize, l);
-        let data = TriData::new(c.scene, c.layout, attr.src as usize);
-        let np = data.normal_planes(attr);
+        let (data, np) = TriData::with_planes(c.scene, c.layout, attr);
         let (color, lights) = (&mut wk.color, &wk.lights);
         wk.raster.test_each(rect, &tri, id, c.tris, |x, y, _| {
             let src = shade_fragment(c, lights, attr, &data, &np, rect, x, y);
