@@ -64,6 +64,12 @@ impl GBufferLayout {
         }
     }
 
+    /// Whether some channel needs the corner weights or the view depth per pixel (a texture,
+    /// or positions); without one, a pixel's interpolation is its normal alone.
+    pub fn needs_weights(&self) -> bool {
+        self.albedo || self.view_depth
+    }
+
     /// Bytes per pixel, depth and visibility included.
     pub fn bytes_per_pixel(&self) -> usize {
         4 + 4
@@ -153,9 +159,7 @@ impl GBuffer {
         let s = self.size;
         // Flat normals and no channel that varies across a triangle: every pixel of a triangle
         // gets the same values, so neighbours that share the triangle reuse them.
-        let flat = matches!(scene.normals, Normals::PerTriangle(_))
-            && !layout.albedo
-            && !layout.view_depth;
+        let flat = matches!(scene.normals, Normals::PerTriangle(_)) && !layout.needs_weights();
         let gpr = s / crate::raster::LANES;
         let mut cache = AttrCache::default();
         let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
@@ -246,7 +250,7 @@ impl GBuffer {
         }
         let lanes = TriLanes::<F>::new(a, d, np, py);
         let (material, all) = (d.material, F::splat(0.0));
-        if self.layout.view_depth {
+        if self.layout.needs_weights() {
             for g in 0..groups {
                 let (n, w, _) = lanes.at(px0 + (g * 8) as i32);
                 self.put_group::<F>(i + g * 8, n, w, material, all, 0xff);
@@ -278,7 +282,7 @@ impl GBuffer {
         let layout = self.layout;
         let lanes = TriLanes::<F>::new(a, d, np, py);
         let mask = lane_mask::<F>(bits);
-        if !layout.albedo && !layout.view_depth {
+        if !layout.needs_weights() {
             let n = lanes.normal(lanes.fx(px0));
             self.put_group::<F>(i, n, F::splat(0.0), d.material, mask, bits);
             return;

@@ -527,8 +527,7 @@ impl<F: F8> DepthWrite<'_, F> {
         if pass.none() {
             return None;
         }
-        *d = pass.to_bits().blend(z, old).to_array();
-        *v = pass.blend(id_v, F::I::new(*v)).to_array();
+        store_passed(d, v, old, z, id_v, pass);
         Some(pass)
     }
 
@@ -542,10 +541,10 @@ impl<F: F8> DepthWrite<'_, F> {
         Some((d, v))
     }
 
-    /// [`DepthWrite::write_at`] without branches on the coverage or the depth test (the
-    /// stores write back what was there where no lane passes), for the rows of columns,
-    /// nearly all covered, where a branch per row mispredicted at the column's ends, and of
-    /// blocks (which skip the rows without coverage themselves).
+    /// [`DepthWrite::write_at`] without branches on the coverage or the depth test
+    /// ([`store_blind`]), for the rows of blocks (which skip the rows without coverage
+    /// themselves) and of cut-out columns; the other columns' rows call `store_blind`
+    /// straight (`walk_column`).
     #[inline(always)]
     fn write_blind(&mut self, at: usize, px0: i32, py: i32, cov: F::I, z: F) {
         if self.t.flags & FLAG_ALPHA_TEST != 0 {
@@ -562,12 +561,25 @@ impl<F: F8> DepthWrite<'_, F> {
 }
 
 /// The depth test `LESS` of `z` in the lanes `cov` against `d`, and the depth and id `id_v`
-/// stores where it passes, without a branch: where no lane passes they write back what was
-/// there.
+/// stores where it passes, without a branch (on the coverage, the test, or a column's ends,
+/// where one mispredicted): where no lane passes they write back what was there.
 #[inline(always)]
 fn store_blind<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], id_v: F::I, cov: F::I, z: F) {
     let old = F::new(*d);
     let pass = z.cmp_lt(old).to_bits() & cov;
+    store_passed(d, v, old, z, id_v, pass);
+}
+
+/// Depth `z` and id `id_v` into the lanes `pass` of `d` (which held `old`) and `v`.
+#[inline(always)]
+fn store_passed<F: F8>(
+    d: &mut [f32; LANES],
+    v: &mut [i32; LANES],
+    old: F,
+    z: F,
+    id_v: F::I,
+    pass: F::I,
+) {
     *d = pass.to_bits().blend(z, old).to_array();
     *v = pass.blend(id_v, F::I::new(*v)).to_array();
 }
