@@ -725,6 +725,10 @@ pub(crate) fn shade_tile_to_target<F: F8>(
     if tl.total() != 0 || !p.specular_free {
         return false;
     }
+    if let Some(one) = OneLight::<F>::of(p, g.layout) {
+        one.groups(rect, raster, g, size, rows);
+        return true;
+    }
     let mut sink = TargetSink {
         rows,
         enc: p.encoding,
@@ -732,6 +736,107 @@ pub(crate) fn shade_tile_to_target<F: F8>(
     };
     directional_groups::<F>(p.scene, rect, raster, g, size, &mut sink);
     true
+}
+
+/// The common case of [`shade_tile_to_target`]: one directional light, no albedo or material
+/// channel (every pixel takes material 0's diffuse colour), no emission, linear encoding.
+/// Its constants are splatted once per tile and none of the general shader's per-group
+/// choices remain; the operations are [`lit`]'s and [`encode8`]'s, in their order, so the
+/// bytes are the same (`one_light_shader_matches_the_general_one`).
+struct OneLight<F: F8> {
+    ambient: [F; 3],
+    dir: [F; 3],
+    color: [F; 3],
+    diffuse: [F; 3],
+    bg: [u8; 4],
+}
+
+impl<F: F8> OneLight<F> {
+    /// The constants, where the tile's scene and layout are this case.
+    #[inline(always)]
+    fn of(p: &ShadeParams<'_>, layout: GBufferLayout) -> Option<Self> {
+        let scene = p.scene;
+        let [light] = scene.lights.directional.as_slice() else {
+            return None;
+        };
+        let plain = !layout.albedo
+            && !layout.material
+            && p.encoding == Encoding::Linear
+            && scene.materials.iter().all(|m| m.emissive == Vec3::ZERO);
+        // `if`, not `bool::then`: its closure was compiled out of line, without AVX2.
+        if !plain {
+            return None;
+        }
+        Some(OneLight {
+            ambient: splat3::<F>(scene.lights.ambient),
+            dir: splat3::<F>(light.direction),
+            color: splat3::<F>(light.color),
+            diffuse: splat3::<F>(scene.materials.first().map_or(Vec3::ZERO, |m| m.diffuse)),
+            bg: p.background,
+        })
+    }
+
+    /// [`lit`]'s colour of normals `n` with one light and material 0's diffuse colour.
+    /// Written out, not `array::from_fn`: its closure was compiled out of line, without AVX2.
+    #[inline(always)]
+    fn rgb(&self, n: [F; 3]) -> [F; 3] {
+        let (a, d, c, m) = (self.ambient, self.dir, self.color, self.diffuse);
+        let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
+        [
+            m[0] * (a[0] + c[0] * ndl),
+            m[1] * (a[1] + c[1] * ndl),
+            m[2] * (a[2] + c[2] * ndl),
+        ]
+    }
+
+    /// Shades and encodes the tile's groups into its target rows.
+    #[inline(always)]
+    fn groups(
+        &self,
+        rect: &TileRect,
+        raster: &TileRaster,
+        g: &GBuffer,
+        size: usize,
+        rows: &mut TileWindow<'_, [u8; 4]>,
+    ) {
+        let gpr = size / crate::raster::LANES;
+        let groups = (rect.w as usize).div_ceil(8);
+        let n = &g.normal;
+        for (y, row) in rows.rows().enumerate().take(rect.h as usize) {
+            let at = y * size;
+            let (Some(nx), Some(ny), Some(nz), Some(vis)) = (
+                n[0].get(at..at + size),
+                n[1].get(at..at + size),
+                n[2].get(at..at + size),
+                raster.vis.get(y * gpr..y * gpr + groups),
+            ) else {
+                continue;
+            };
+            for (gx, &vis) in vis.iter().enumerate() {
+                let vis = F::I::from_wide(vis);
+                let empty = vis.cmp_eq(F::I::splat(NO_TRIANGLE as i32));
+                let px = if empty.all() {
+                    [self.bg; 8]
+                } else {
+                    let i = gx * 8;
+                    let n = [group8::<F>(nx, i), group8::<F>(ny, i), group8::<F>(nz, i)];
+                    encode8(Encoding::Linear, self.rgb(n), !empty, self.bg)
+                };
+                put_pixels(row, gx, px);
+            }
+        }
+    }
+}
+
+/// The 8 values of `plane` from index `i` (zero past its end).
+#[inline(always)]
+fn group8<F: F8>(plane: &[f32], i: usize) -> F {
+    F::new(
+        plane
+            .get(i..i + 8)
+            .and_then(|v| v.try_into().ok())
+            .unwrap_or([0.0; 8]),
+    )
 }
 
 /// A vector in every lane, one `F` per component.
@@ -835,4 +940,172 @@ fn lit<F: F8>(
         }
     }
     albedo
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::DirectionalLight;
+    use crate::target::{split_target, Target};
+    use wide::{f32x8, i32x8};
+
+    /// The plain layout: no albedo, no material ids (the view depth does not matter).
+    fn plain() -> GBufferLayout {
+        GBufferLayout {
+            albedo: false,
+            material: false,
+            view_depth: false,
+            filter: crate::texture::Filter::Bilinear,
+        }
+    }
+
+    /// A scene of one coloured light and material, nothing drawn (the shader reads only its
+    /// lights and materials).
+    fn lit_scene() -> Scene {
+        let mut s = Scene::new();
+        s.materials[0].diffuse = Vec3::new(0.9, 0.55, 0.3);
+        s.lights.ambient = Vec3::new(0.1, 0.2, 0.05);
+        s.lights.directional = vec![DirectionalLight {
+            direction: Vec3::new(0.3, -0.8, 0.52).normalize(),
+            color: Vec3::new(1.2, 0.7, 0.95),
+        }];
+        s
+    }
+
+    /// A tile of `size` pixels whose visibility and normals come from `seed`: background
+    /// lanes, whole empty groups, unit normals, and zero, huge, tiny, infinite and NaN ones.
+    fn tile(size: usize, seed: u64) -> (TileRaster, GBuffer) {
+        let mut x = seed;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut raster = TileRaster::new(size);
+        for v in raster.vis.iter_mut() {
+            let empty_group = next() % 5 == 0;
+            *v = i32x8::new(std::array::from_fn(|_| {
+                if empty_group || next() % 4 == 0 {
+                    NO_TRIANGLE as i32
+                } else {
+                    (next() % 1000) as i32
+                }
+            }));
+        }
+        let mut g = GBuffer::new(size);
+        g.prepare(plain());
+        let special = [0.0, -0.0, 1e30, -1e-30, f32::INFINITY, f32::NAN, 1.0, -1.0];
+        for i in 0..size * size {
+            let r = next();
+            let unit = |k: u64| ((r >> (k * 16)) & 0xffff) as f32 / 32768.0 - 1.0;
+            let v = Vec3::new(unit(0), unit(1), unit(2)).normalize_or_zero();
+            for (k, plane) in g.normal.iter_mut().enumerate() {
+                plane[i] = if r >> 60 == 0 {
+                    special[(r >> (8 * k)) as usize % special.len()]
+                } else {
+                    v[k]
+                };
+            }
+        }
+        (raster, g)
+    }
+
+    /// Shades one tile of a `w × h` image into a fresh buffer, with `one` or the general shader.
+    fn shade(
+        p: &ShadeParams<'_>,
+        r: &TileRaster,
+        g: &GBuffer,
+        w: u32,
+        h: u32,
+        one: bool,
+    ) -> Vec<[u8; 4]> {
+        let size = r.size();
+        let grid = crate::binning::TileGrid::new(w, h, size as u32);
+        let mut color = vec![[7u8; 4]; (w * h) as usize];
+        let mut t = Target::new(w, h, &mut color, None).unwrap();
+        let mut tiles = split_target(&mut t, &grid).unwrap();
+        let rect = grid.rect(0);
+        let rows = &mut tiles[0].color;
+        if one {
+            OneLight::<f32x8>::of(p, g.layout)
+                .expect("the plain case")
+                .groups(&rect, r, g, size, rows);
+        } else {
+            let mut sink = TargetSink {
+                rows,
+                enc: p.encoding,
+                bg: p.background,
+            };
+            directional_groups::<f32x8>(p.scene, &rect, r, g, size, &mut sink);
+        }
+        drop(tiles);
+        color
+    }
+
+    #[test]
+    fn one_light_shader_matches_the_general_one() {
+        let s = lit_scene();
+        let p = ShadeParams::new(&s, Encoding::Linear, [10, 20, 30, 40]);
+        // A whole tile, and one cut by the image's right and bottom edges (29 × 21 of 32).
+        for (w, h, seed) in [(32, 32, 1), (29, 21, 2), (64, 40, 3)] {
+            let (r, g) = tile(32, seed);
+            let one = shade(&p, &r, &g, w, h, true);
+            let general = shade(&p, &r, &g, w, h, false);
+            assert_eq!(one, general, "{w}x{h}");
+            // Both wrote the tile: background where no triangle, lit pixels elsewhere.
+            let tw = w.min(32) as usize;
+            for y in 0..h.min(32) as usize {
+                for x in 0..tw {
+                    let px = one[y * w as usize + x];
+                    let covered = r.vis_at(x, y) != NO_TRIANGLE;
+                    assert_eq!(px == [10, 20, 30, 40], !covered, "pixel {x},{y}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn one_light_colour_is_the_general_shaders_to_the_bit() {
+        let s = lit_scene();
+        let p = ShadeParams::new(&s, Encoding::Linear, [0; 4]);
+        let one = OneLight::<f32x8>::of(&p, plain()).unwrap();
+        let (_, g) = tile(32, 4);
+        for i in (0..32 * 32).step_by(8) {
+            let n = [0, 1, 2].map(|k| f32x8::new(g.normal[k][i..i + 8].try_into().unwrap()));
+            let a = one.rgb(n).map(|c| c.to_array().map(f32::to_bits));
+            let b = lit::<f32x8>(&s, n, None, None, false).map(|c| c.to_array().map(f32::to_bits));
+            assert_eq!(a, b, "group {i}");
+        }
+    }
+
+    #[test]
+    fn one_light_shader_is_only_for_its_case() {
+        let s = lit_scene();
+        let lin = |s| ShadeParams::new(s, Encoding::Linear, [0; 4]);
+        assert!(OneLight::<f32x8>::of(&lin(&s), plain()).is_some());
+        let srgb = ShadeParams::new(&s, Encoding::Srgb, [0; 4]);
+        assert!(OneLight::<f32x8>::of(&srgb, plain()).is_none());
+        for layout in [
+            GBufferLayout {
+                albedo: true,
+                ..plain()
+            },
+            GBufferLayout {
+                material: true,
+                ..plain()
+            },
+        ] {
+            assert!(OneLight::<f32x8>::of(&lin(&s), layout).is_none());
+        }
+        let mut two = s.clone();
+        two.lights.directional.push(two.lights.directional[0]);
+        let mut none = s.clone();
+        none.lights.directional.clear();
+        let mut glowing = s.clone();
+        glowing.materials[0].emissive = Vec3::splat(0.1);
+        for other in [&two, &none, &glowing] {
+            assert!(OneLight::<f32x8>::of(&lin(other), plain()).is_none());
+        }
+    }
 }

@@ -68,6 +68,25 @@ fn forward_equals_deferred_on_opaque_scenes() {
     }
 }
 
+/// Under the spec's linear encoding, the smooth models' tiles take the one-light shader
+/// (one directional light, no texture, one material): it must give forward shading's bytes.
+#[test]
+fn forward_equals_deferred_under_the_one_light_shader() {
+    for rel in ["spider/spider.obj", "suzanne/suzanne.obj"] {
+        let s = load_spec(&find_model(rel).unwrap());
+        let cam = spec_camera(&s);
+        let linear = |shading| RenderOptions {
+            encoding: Encoding::Linear,
+            ..opts(shading)
+        };
+        let d = render_with(&s, &cam, 317, 203, linear(Shading::Deferred));
+        let f = render_with(&s, &cam, 317, 203, linear(Shading::Forward));
+        assert!(d.color.iter().any(|p| p != &d.color[0]), "{rel}: drawn");
+        assert_eq!(differing_pixels(&d, &f), 0, "{rel}");
+        assert!(d.depth == f.depth, "{rel}: depth");
+    }
+}
+
 #[test]
 fn light_culling_never_drops_a_light_that_reaches_a_pixel() {
     for (name, s, cam) in opaque_scenes() {
