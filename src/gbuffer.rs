@@ -280,13 +280,13 @@ impl GBuffer {
         bits: u32,
     ) {
         let layout = self.layout;
-        let lanes = TriLanes::<F>::new(a, d, np, py);
         let mask = lane_mask::<F>(bits);
         if !layout.needs_weights() {
-            let n = lanes.normal(lanes.fx(px0));
+            let n = TriLanes::<F>::normals(a, d, np, py, px0);
             self.put_group::<F>(i, n, F::splat(0.0), d.material, mask, bits);
             return;
         }
+        let lanes = TriLanes::<F>::new(a, d, np, py);
         let (n, w, [b0, b1, b2]) = lanes.at(px0);
         self.put_group::<F>(i, n, w, d.material, mask, bits);
         if layout.albedo {
@@ -665,6 +665,25 @@ impl<F: F8> TriLanes<F> {
         }
     }
 
+    /// The unit normals of pixels `px0 .. px0 + 8` of row `py`: [`TriLanes::normal`] without
+    /// splatting the weight planes, which the caller does not need.
+    #[inline(always)]
+    fn normals(a: &TriAttr, d: &TriData<'_>, np: &NormalPlanes, py: i32, px0: i32) -> [F; 3] {
+        let splat = F::splat;
+        let fx =
+            F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7])) - splat(a.x_ref);
+        let v = if d.smooth {
+            let fy = py as f32 - a.y_ref;
+            let [x, y, z] = &np.0;
+            let e = |p: &Plane| eval((splat(p.c), splat(p.dx), splat(p.dy * fy)), fx);
+            [e(x), e(y), e(z)]
+        } else {
+            let n0 = d.normals[0];
+            [splat(n0[0]), splat(n0[1]), splat(n0[2])]
+        };
+        normalize_or_zero8(v)
+    }
+
     /// The offsets `px − x_ref` of pixels `px0 .. px0 + 8`.
     #[inline(always)]
     fn fx(&self, px0: i32) -> F {
@@ -952,6 +971,10 @@ mod tests {
                 if f != Filter::Mip {
                     assert_eq!(got, key(d.sample(b, w)));
                 }
+                // The mixed-group path's 8-lane face normal.
+                let n = TriLanes::<wide::f32x8>::normals(&a, &d, &np, py, px);
+                let n = n.map(|v| v.to_array()[0]);
+                assert_eq!(Vec3::from_array(n), got.0, "({px}, {py})");
             }
         }
     }
@@ -984,6 +1007,9 @@ mod tests {
             let lanes = TriLanes::<wide::f32x8>::new(&a, &d, &np, py);
             for px0 in [-16, 0, 9] {
                 let simd = lanes.normal(lanes.fx(px0)).map(|v| v.to_array());
+                // The mixed-group path's normals, without the weight planes: the same bits.
+                let alone = TriLanes::<wide::f32x8>::normals(&a, &d, &np, py, px0);
+                assert_eq!(alone.map(|v| v.to_array()), simd, "row {py}, {px0}");
                 for (l, px) in (px0..px0 + 8).enumerate() {
                     let (fx, fy) = (px as f32 - a.x_ref, py as f32 - a.y_ref);
                     let got = d.normal_at(&np, fx, fy);
