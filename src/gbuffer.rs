@@ -255,6 +255,28 @@ impl GBuffer {
                 let (n, w, _) = lanes.at(px0 + (g * 8) as i32);
                 self.put_group::<F>(i + g * 8, n, w, material, all, 0xff);
             }
+        } else if !self.layout.material {
+            // Normals alone: the run's spans of the three planes are checked once, not per
+            // group.
+            let n = groups * 8;
+            let [n0, n1, n2] = &mut self.normal;
+            let (Some(x), Some(y), Some(z)) = (
+                n0.get_mut(i..i + n),
+                n1.get_mut(i..i + n),
+                n2.get_mut(i..i + n),
+            ) else {
+                return;
+            };
+            // The pixel columns stepped by 8: exact (integers below 2^24), so each `fx` is
+            // `TriLanes::fx`'s.
+            let mut px = lanes.px(px0);
+            for g in 0..groups {
+                let v = lanes.normal(px - lanes.x_ref);
+                px = px + F::splat(8.0);
+                put8(x, g * 8, v[0], all, 0xff);
+                put8(y, g * 8, v[1], all, 0xff);
+                put8(z, g * 8, v[2], all, 0xff);
+            }
         } else {
             for g in 0..groups {
                 let n = lanes.normal(lanes.fx(px0 + (g * 8) as i32));
@@ -684,10 +706,16 @@ impl<F: F8> TriLanes<F> {
         normalize_or_zero8(v)
     }
 
+    /// The pixel columns `px0 .. px0 + 8` as floats.
+    #[inline(always)]
+    fn px(&self, px0: i32) -> F {
+        F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7]))
+    }
+
     /// The offsets `px − x_ref` of pixels `px0 .. px0 + 8`.
     #[inline(always)]
     fn fx(&self, px0: i32) -> F {
-        F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7])) - self.x_ref
+        self.px(px0) - self.x_ref
     }
 
     /// The unit normals (zero where degenerate) at offsets `fx` on the row.
@@ -1005,8 +1033,16 @@ mod tests {
         let np = d.normal_planes(&a);
         for py in [-7, 0, 5, 13] {
             let lanes = TriLanes::<wide::f32x8>::new(&a, &d, &np, py);
-            for px0 in [-16, 0, 9] {
+            for px0 in [-16, 0, 9, 8150] {
                 let simd = lanes.normal(lanes.fx(px0)).map(|v| v.to_array());
+                // A run's columns stepped by 8 give `fx`'s offsets to the bit.
+                let mut px = lanes.px(px0);
+                for k in 0..4 {
+                    let stepped = (px - lanes.x_ref).to_array().map(f32::to_bits);
+                    let direct = lanes.fx(px0 + 8 * k).to_array().map(f32::to_bits);
+                    assert_eq!(stepped, direct, "row {py}, {px0} + 8 * {k}");
+                    px = px + wide::f32x8::splat(8.0);
+                }
                 // The mixed-group path's normals, without the weight planes: the same bits.
                 let alone = TriLanes::<wide::f32x8>::normals(&a, &d, &np, py, px0);
                 assert_eq!(alone.map(|v| v.to_array()), simd, "row {py}, {px0}");
