@@ -1041,7 +1041,7 @@ mod tests {
                     let stepped = (px - lanes.x_ref).to_array().map(f32::to_bits);
                     let direct = lanes.fx(px0 + 8 * k).to_array().map(f32::to_bits);
                     assert_eq!(stepped, direct, "row {py}, {px0} + 8 * {k}");
-                    px = px + wide::f32x8::splat(8.0);
+                    px += wide::f32x8::splat(8.0);
                 }
                 // The mixed-group path's normals, without the weight planes: the same bits.
                 let alone = TriLanes::<wide::f32x8>::normals(&a, &d, &np, py, px0);
