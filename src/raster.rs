@@ -909,20 +909,64 @@ fn walk_column<F: F8>(
     let (Some(depth), Some(vis)) = (depth.get_mut(first..), vis.get_mut(first..)) else {
         return;
     };
-    let rows = depth.chunks_exact_mut(size).zip(vis.chunks_exact_mut(size));
-    let lanes = lx as usize..lx as usize + LANES;
-    for (py, (d, v)) in (py0..=by0 + dy_hi as i32).zip(rows) {
-        let (Some(d), Some(v)) = (d.get_mut(lanes.clone()), v.get_mut(lanes.clone())) else {
-            return;
-        };
-        let (Ok(d), Ok(v)) = (d.try_into(), v.try_into()) else {
-            return;
-        };
-        let [e0, e1, e2] = e;
-        let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
-        store_blind(d, v, f.id_v, cov, row_depth(t, zrow, py, unorm));
-        for k in 0..3 {
-            e[k] = e[k] + step[k];
+    let rows = ColumnRows {
+        depth,
+        vis,
+        size,
+        lx: lx as usize,
+        py: py0..=by0 + dy_hi as i32,
+        id_v: f.id_v,
+    };
+    // The depth format's rounding decided once per column, not per row.
+    if unorm {
+        rows.walk::<true>(t, e, step, out_box, zrow);
+    } else {
+        rows.walk::<false>(t, e, step, out_box, zrow);
+    }
+}
+
+/// The rows [`walk_column`] stores into: from the column's first row on, `size`-wide rows of
+/// the tile's depth and visibility, lanes `lx .. lx + 8` of rows `py`.
+struct ColumnRows<'a, F: F8> {
+    depth: &'a mut [f32],
+    vis: &'a mut [i32],
+    size: usize,
+    lx: usize,
+    py: std::ops::RangeInclusive<i32>,
+    id_v: F::I,
+}
+
+impl<F: F8> ColumnRows<'_, F> {
+    /// The column's rows, its edge values `e` stepped by `step` from row to row, with the
+    /// depth rounding of a unorm format where `UNORM`.
+    #[inline(always)]
+    fn walk<const UNORM: bool>(
+        self,
+        t: &TriSetup,
+        mut e: [F::I; 3],
+        step: [F::I; 3],
+        out_box: F::I,
+        zrow: F,
+    ) {
+        // The column's rows as exact rows of the tile buffers, so the loop indexes them
+        // without a bounds check per row (the column's `lx + 8 <= size` is the same for every
+        // row).
+        let rows = self.depth.chunks_exact_mut(self.size);
+        let rows = rows.zip(self.vis.chunks_exact_mut(self.size));
+        let lanes = self.lx..self.lx + LANES;
+        for (py, (d, v)) in self.py.zip(rows) {
+            let (Some(d), Some(v)) = (d.get_mut(lanes.clone()), v.get_mut(lanes.clone())) else {
+                return;
+            };
+            let (Ok(d), Ok(v)) = (d.try_into(), v.try_into()) else {
+                return;
+            };
+            let [e0, e1, e2] = e;
+            let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
+            store_blind(d, v, self.id_v, cov, row_depth(t, zrow, py, UNORM));
+            for k in 0..3 {
+                e[k] = e[k] + step[k];
+            }
         }
     }
 }
@@ -945,7 +989,7 @@ fn row_depth<F: F8>(t: &TriSetup, zrow: F, py: i32, unorm: bool) -> F {
 mod tests {
     use super::*;
     use crate::setup::{setup_triangle, SetupVertex};
-    use crate::vertex::{ScreenVertex, Viewport};
+    use crate::vertex::{DepthFormat, ScreenVertex, Viewport};
 
     fn tri(vp: &Viewport, p: [(f32, f32, f32); 3]) -> TriSetup {
         let v = [0, 1, 2].map(|i| {
@@ -999,8 +1043,8 @@ mod tests {
     }
 
     /// Scalar reference of a sequence of draws: per pixel the first nearest covering triangle.
-    fn reference(r: &TileRect, size: usize, tris: &[TriSetup]) -> (Vec<f32>, Vec<u32>) {
-        let mut depth = vec![1.0f32; size * size];
+    fn reference(r: &TileRect, size: usize, tris: &[TriSetup], far: f32) -> (Vec<f32>, Vec<u32>) {
+        let mut depth = vec![far; size * size];
         let mut vis = vec![NO_TRIANGLE; size * size];
         for (id, t) in tris.iter().enumerate() {
             for y in 0..r.h {
@@ -1019,13 +1063,21 @@ mod tests {
 
     /// Draws `tris` into every tile of a `w × h` target, for each tile size, in `wide`'s lanes
     /// and (where the CPU has it) AVX2's, and asserts every pixel's depth and id equal the
-    /// scalar reference's.
-    fn assert_tiles_match_reference(w: u32, h: u32, tiles: &[u32], tris: &[TriSetup]) {
+    /// scalar reference's, both cleared to `far`. True if some pixel was drawn.
+    fn assert_tiles_match_reference(
+        w: u32,
+        h: u32,
+        tiles: &[u32],
+        tris: &[TriSetup],
+        far: f32,
+    ) -> bool {
+        let mut drawn = false;
         for &tile in tiles {
             let grid = crate::binning::TileGrid::new(w, h, tile);
             for i in 0..grid.count() {
                 let r = grid.rect(i);
-                let (want_d, want_v) = reference(&r, tile as usize, tris);
+                let (want_d, want_v) = reference(&r, tile as usize, tris, far);
+                drawn |= want_v.iter().any(|&v| v != NO_TRIANGLE);
                 let check = |tr: &TileRaster, what: &str| {
                     for y in 0..r.h as usize {
                         for x in 0..r.w as usize {
@@ -1041,6 +1093,7 @@ mod tests {
                     }
                 };
                 let mut tr = TileRaster::new(tile as usize);
+                tr.clear_to(far);
                 for (id, t) in tris.iter().enumerate() {
                     tr.draw(&r, t, id as u32, &NoAlphaTest);
                 }
@@ -1048,6 +1101,7 @@ mod tests {
                 #[cfg(target_arch = "x86_64")]
                 if crate::simd::has_avx2() {
                     let mut tr = TileRaster::new(tile as usize);
+                    tr.clear_to(far);
                     // SAFETY: the CPU has AVX2 (checked above).
                     unsafe {
                         crate::simd::avx2::run(|| {
@@ -1060,6 +1114,7 @@ mod tests {
                 }
             }
         }
+        drawn
     }
 
     /// Overlapping triangles of every box width the tile walks tell apart (1 to 2 pixels,
@@ -1069,8 +1124,15 @@ mod tests {
     /// lanes and in AVX2's.
     #[test]
     fn every_box_width_matches_the_scalar_reference() {
+        // Float depth, and a unorm format whose rounding the walks apply per row.
+        for depth in [DepthFormat::D32f, DepthFormat::D16] {
+            every_box_width_matches_with(depth);
+        }
+    }
+
+    fn every_box_width_matches_with(depth: DepthFormat) {
         let (w, h) = (150u32, 90u32);
-        let vp = Viewport::new(w, h);
+        let vp = Viewport::new(w, h).with_depth(depth, 0.1, 10.0);
         let mut seed = 0x2545_f491_u32;
         let mut rnd = move || {
             seed ^= seed << 13;
@@ -1104,7 +1166,16 @@ mod tests {
             })
             .collect();
         assert!(tris.len() > 250, "{} triangles set up", tris.len());
-        assert_tiles_match_reference(w, h, &[8, 16, 32, 64, 128], &tris);
+        let unorm = tris.iter().all(|t| t.flags & FLAG_UNORM_DEPTH != 0);
+        assert_eq!(unorm, depth.unorm_scale().is_some(), "{depth:?}");
+        let far = depth.clear_value();
+        assert!(assert_tiles_match_reference(
+            w,
+            h,
+            &[8, 16, 32, 64, 128],
+            &tris,
+            far
+        ));
     }
 
     /// Triangles as big as the guard band, one edge across the image and the others thousands
@@ -1121,7 +1192,13 @@ mod tests {
             tri(&vp, [(g, -g, 0.3), (63.7, g, 0.3), (90.2, -g, 0.35)]),
             tri(&vp, [(-g, -g, 0.2), (g, g, 0.7), (-g, g, 0.45)]),
         ];
-        assert_tiles_match_reference(w, h, &[8, 16, 24, 32, 64], &tris);
+        assert!(assert_tiles_match_reference(
+            w,
+            h,
+            &[8, 16, 24, 32, 64],
+            &tris,
+            1.0
+        ));
     }
 
     #[test]
