@@ -308,13 +308,20 @@ impl ChunkBins {
 
     /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).
     pub fn finish(&mut self, grid: &TileGrid) {
-        counting_sort(&self.pairs, grid.count(), &mut self.start, &mut self.list);
-        counting_sort(
-            &self.tpairs,
-            grid.count(),
-            &mut self.tstart,
-            &mut self.tlist,
-        );
+        // A chunk with no entries of a kind keeps that kind's offsets empty (every bin of it
+        // reads as empty) rather than sorting nothing through an offset per tile, twice per
+        // chunk and frame (most frames have no transparent triangle).
+        if !self.pairs.is_empty() {
+            counting_sort(&self.pairs, grid.count(), &mut self.start, &mut self.list);
+        }
+        if !self.tpairs.is_empty() {
+            counting_sort(
+                &self.tpairs,
+                grid.count(),
+                &mut self.tstart,
+                &mut self.tlist,
+            );
+        }
         self.stats.bin_entries = (self.pairs.len() + self.tpairs.len()) as u64;
     }
 
