@@ -269,7 +269,7 @@ impl GBuffer {
             };
             // The pixel columns stepped by 8: exact (integers below 2^24), so each `fx` is
             // `TriLanes::fx`'s.
-            let mut px = lanes.px(px0);
+            let mut px = columns8::<F>(px0);
             for g in 0..groups {
                 let v = lanes.normal(px - lanes.x_ref);
                 px = px + F::splat(8.0);
@@ -692,8 +692,7 @@ impl<F: F8> TriLanes<F> {
     #[inline(always)]
     fn normals(a: &TriAttr, d: &TriData<'_>, np: &NormalPlanes, py: i32, px0: i32) -> [F; 3] {
         let splat = F::splat;
-        let fx =
-            F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7])) - splat(a.x_ref);
+        let fx = columns8::<F>(px0) - splat(a.x_ref);
         let v = if d.smooth {
             let fy = py as f32 - a.y_ref;
             let [x, y, z] = &np.0;
@@ -706,16 +705,10 @@ impl<F: F8> TriLanes<F> {
         normalize_or_zero8(v)
     }
 
-    /// The pixel columns `px0 .. px0 + 8` as floats.
-    #[inline(always)]
-    fn px(&self, px0: i32) -> F {
-        F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7]))
-    }
-
     /// The offsets `px − x_ref` of pixels `px0 .. px0 + 8`.
     #[inline(always)]
     fn fx(&self, px0: i32) -> F {
-        self.px(px0) - self.x_ref
+        columns8::<F>(px0) - self.x_ref
     }
 
     /// The unit normals (zero where degenerate) at offsets `fx` on the row.
@@ -743,6 +736,12 @@ impl<F: F8> TriLanes<F> {
         let b0 = (one - b1) - b2;
         (self.normal(fx), w, [b0, b1, b2])
     }
+}
+
+/// The pixel columns `px0 .. px0 + 8` as floats.
+#[inline(always)]
+fn columns8<F: F8>(px0: i32) -> F {
+    F::from_i32(F::I::splat(px0) + F::I::new([0, 1, 2, 3, 4, 5, 6, 7]))
 }
 
 /// A plane `(c, dx, dy · fy)` of one row at offsets `fx`: [`Plane::eval`]'s operations in its
@@ -1036,7 +1035,7 @@ mod tests {
             for px0 in [-16, 0, 9, 8150] {
                 let simd = lanes.normal(lanes.fx(px0)).map(|v| v.to_array());
                 // A run's columns stepped by 8 give `fx`'s offsets to the bit.
-                let mut px = lanes.px(px0);
+                let mut px = columns8::<wide::f32x8>(px0);
                 for k in 0..4 {
                     let stepped = (px - lanes.x_ref).to_array().map(f32::to_bits);
                     let direct = lanes.fx(px0 + 8 * k).to_array().map(f32::to_bits);

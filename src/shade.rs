@@ -209,6 +209,8 @@ pub struct ShadeParams<'a> {
     /// No material has a specular term (tiles without point lights can then use the 8-wide
     /// directional shader).
     pub specular_free: bool,
+    /// Some material emits: the directional shader then adds each pixel's material emission.
+    pub emissive: bool,
 }
 
 impl<'a> ShadeParams<'a> {
@@ -219,6 +221,7 @@ impl<'a> ShadeParams<'a> {
             encoding,
             background,
             specular_free: scene.materials.iter().all(|m| m.specular == Vec3::ZERO),
+            emissive: scene.materials.iter().any(|m| m.emissive != Vec3::ZERO),
         }
     }
 }
@@ -422,7 +425,7 @@ pub fn shade_tile(
     let scene = p.scene;
     let all: &[u32] = &[];
     if tl.total() == 0 && p.specular_free {
-        shade_tile_directional(scene, rect, raster, g, size, out);
+        shade_tile_directional(p, rect, raster, g, size, out);
         return;
     }
     for y in 0..rect.h as usize {
@@ -470,14 +473,14 @@ pub fn shade_tile(
 /// match).
 #[inline(always)]
 fn shade_tile_directional(
-    scene: &Scene,
+    p: &ShadeParams<'_>,
     rect: &TileRect,
     raster: &TileRaster,
     g: &GBuffer,
     size: usize,
     out: &mut TileColor,
 ) {
-    directional_groups::<wide::f32x8>(scene, rect, raster, g, size, &mut PlaneSink { out, size });
+    directional_groups::<wide::f32x8>(p, rect, raster, g, size, &mut PlaneSink { out, size });
 }
 
 /// What [`directional_groups`] hands each 8-pixel group (row `y`, group `gx`) to: `None`
@@ -586,17 +589,12 @@ pub(crate) fn flat_direct(
 pub(crate) struct FlatColors<'a> {
     p: ShadeParams<'a>,
     layout: GBufferLayout,
-    any_emissive: bool,
 }
 
 impl<'a> FlatColors<'a> {
     /// The colours of the frame shaded with `p` and `layout`.
     pub fn new(p: ShadeParams<'a>, layout: GBufferLayout) -> Self {
-        FlatColors {
-            p,
-            layout,
-            any_emissive: p.scene.materials.iter().any(|m| m.emissive != Vec3::ZERO),
-        }
+        FlatColors { p, layout }
     }
 
     /// The background, encoded as the visibility buffer holds it.
@@ -632,7 +630,7 @@ impl<'a> FlatColors<'a> {
             Some(s) => {
                 let mats = layout.material.then_some([s.material as u16; 8]);
                 let n = splat3::<F>(s.normal);
-                let rgb = lit::<F>(p.scene, n, None, mats, self.any_emissive);
+                let rgb = lit::<F>(p.scene, n, None, mats, p.emissive);
                 encode8(p.encoding, rgb, F::I::splat(-1), p.background)[0]
             }
             None => p.background,
@@ -681,7 +679,7 @@ impl<'a> FlatColors<'a> {
             n,
             None,
             layout.material.then_some(mats),
-            self.any_emissive,
+            p.emissive,
         );
         encode8(p.encoding, rgb, F::I::splat(-1), p.background).map(u32::from_le_bytes)
     }
@@ -734,7 +732,7 @@ pub(crate) fn shade_tile_to_target<F: F8>(
         enc: p.encoding,
         bg: p.background,
     };
-    directional_groups::<F>(p.scene, rect, raster, g, size, &mut sink);
+    directional_groups::<F>(p, rect, raster, g, size, &mut sink);
     true
 }
 
@@ -759,10 +757,8 @@ impl<F: F8> OneLight<F> {
         let [light] = scene.lights.directional.as_slice() else {
             return None;
         };
-        let plain = !layout.albedo
-            && !layout.material
-            && p.encoding == Encoding::Linear
-            && scene.materials.iter().all(|m| m.emissive == Vec3::ZERO);
+        let plain =
+            !layout.albedo && !layout.material && p.encoding == Encoding::Linear && !p.emissive;
         // `if`, not `bool::then`: its closure was compiled out of line, without AVX2.
         if !plain {
             return None;
@@ -848,7 +844,7 @@ fn splat3<F: F8>(v: Vec3) -> [F; 3] {
 /// The 8-wide directional shader over a tile's g-buffer, each group to `sink`.
 #[inline(always)]
 fn directional_groups<F: F8>(
-    scene: &Scene,
+    p: &ShadeParams<'_>,
     rect: &TileRect,
     raster: &TileRaster,
     g: &GBuffer,
@@ -856,8 +852,6 @@ fn directional_groups<F: F8>(
     sink: &mut impl GroupSink<F>,
 ) {
     let layout = g.layout;
-    let any_emissive = scene.materials.iter().any(|m| m.emissive != Vec3::ZERO);
-    let load = |v: &[f32], i: usize| F::new(v[i..i + 8].try_into().unwrap_or([0.0; 8]));
     let gpr = size / crate::raster::LANES;
     for y in 0..rect.h as usize {
         for gx in 0..(rect.w as usize).div_ceil(8) {
@@ -869,16 +863,16 @@ fn directional_groups<F: F8>(
                 continue;
             }
             let n = [
-                load(&g.normal[0], i),
-                load(&g.normal[1], i),
-                load(&g.normal[2], i),
+                group8::<F>(&g.normal[0], i),
+                group8::<F>(&g.normal[1], i),
+                group8::<F>(&g.normal[2], i),
             ];
             // `if`, not `bool::then`: its closure was compiled out of line, without AVX2.
             let albedo = if layout.albedo {
                 Some([
-                    load(&g.albedo[0], i),
-                    load(&g.albedo[1], i),
-                    load(&g.albedo[2], i),
+                    group8::<F>(&g.albedo[0], i),
+                    group8::<F>(&g.albedo[1], i),
+                    group8::<F>(&g.albedo[2], i),
                 ])
             } else {
                 None
@@ -887,7 +881,7 @@ fn directional_groups<F: F8>(
             let materials = layout
                 .material
                 .then(|| std::array::from_fn(|l| g.material[i + l]));
-            let rgb = lit::<F>(scene, n, albedo, materials, any_emissive);
+            let rgb = lit::<F>(p.scene, n, albedo, materials, p.emissive);
             sink.group(y, gx, Some((rgb, !empty)));
         }
     }
@@ -1037,7 +1031,7 @@ mod tests {
                 enc: p.encoding,
                 bg: p.background,
             };
-            directional_groups::<f32x8>(p.scene, &rect, r, g, size, &mut sink);
+            directional_groups::<f32x8>(p, &rect, r, g, size, &mut sink);
         }
         drop(tiles);
         color
