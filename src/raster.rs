@@ -785,7 +785,8 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
                 let fx = F::from_i32(px) - F::splat(t.x_ref);
                 let zrow = zc + zdx * fx;
                 let g = (bx as usize) / LANES;
-                for row in row0..=row1 {
+                // Exclusive, as the columns' rows are.
+                for row in row0..row1 + 1 {
                     let cov = if full {
                         in_box
                     } else {
@@ -914,7 +915,8 @@ fn walk_column<F: F8>(
         vis,
         size,
         lx: lx as usize,
-        py: py0..=by0 + dy_hi as i32,
+        // Exclusive: an inclusive range's exhaustion flag cost three instructions a row.
+        py: py0..by0 + dy_hi as i32 + 1,
         id_v: f.id_v,
     };
     // The depth format's rounding decided once per column, not per row.
@@ -932,7 +934,7 @@ struct ColumnRows<'a, F: F8> {
     vis: &'a mut [i32],
     size: usize,
     lx: usize,
-    py: std::ops::RangeInclusive<i32>,
+    py: std::ops::Range<i32>,
     id_v: F::I,
 }
 
