@@ -72,7 +72,11 @@ fn forward_equals_deferred_on_opaque_scenes() {
 /// (one directional light, no texture, one material): it must give forward shading's bytes.
 #[test]
 fn forward_equals_deferred_under_the_one_light_shader() {
-    for rel in ["spider/spider.obj", "suzanne/suzanne.obj"] {
+    // Models committed with the tests: a fresh checkout has no `../shared`.
+    for rel in [
+        "spider/spider.obj",
+        "transparency_d_tr/tr-and-d-issue-43.obj",
+    ] {
         let s = load_spec(&find_model(rel).unwrap());
         let cam = spec_camera(&s);
         let linear = |shading| RenderOptions {
