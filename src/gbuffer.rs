@@ -248,14 +248,17 @@ impl GBuffer {
             }
             return;
         }
-        let lanes = TriLanes::<F>::new(a, d, np, py);
         let (material, all) = (d.material, F::splat(0.0));
         if self.layout.needs_weights() {
+            let lanes = TriLanes::<F>::new(a, d, np, py);
             for g in 0..groups {
                 let (n, w, _) = lanes.at(px0 + (g * 8) as i32);
                 self.put_group::<F>(i + g * 8, n, w, material, all, 0xff);
             }
-        } else if !self.layout.material {
+            return;
+        }
+        let lanes = NormalLanes::<F>::new(a, d, np, py);
+        if !self.layout.material {
             // Normals alone: the run's spans of the three planes are checked once, not per
             // group.
             let n = groups * 8;
@@ -268,7 +271,7 @@ impl GBuffer {
                 return;
             };
             // The pixel columns stepped by 8: exact (integers below 2^24), so each `fx` is
-            // `TriLanes::fx`'s.
+            // `NormalLanes::fx`'s.
             let mut px = columns8::<F>(px0);
             for g in 0..groups {
                 let v = lanes.normal(px - lanes.x_ref);
@@ -304,7 +307,8 @@ impl GBuffer {
         let layout = self.layout;
         let mask = lane_mask::<F>(bits);
         if !layout.needs_weights() {
-            let n = TriLanes::<F>::normals(a, d, np, py, px0);
+            let lanes = NormalLanes::<F>::new(a, d, np, py);
+            let n = lanes.normal(lanes.fx(px0));
             self.put_group::<F>(i, n, F::splat(0.0), d.material, mask, bits);
             return;
         }
@@ -660,49 +664,66 @@ pub fn sample_at(scene: &Scene, layout: GBufferLayout, src: usize, b: Vec3, w: f
 /// one (the forward path, which is scalar, must match the deferred one to the bit). Made once
 /// for a run of groups of the same triangle, so the run's loop keeps them in registers.
 struct TriLanes<F: F8> {
-    x_ref: F,
+    /// The normal's constants.
+    n: NormalLanes<F>,
     /// `(c, dx, dy · fy)` of the planes `w`, `b1`, `b2`.
     planes: [(F, F, F); 3],
-    /// `(c, dx, dy · fy)` of the normal planes, x, y and z.
-    normal_planes: [(F, F, F); 3],
-    /// The face normal (a flat triangle's, which is not interpolated).
-    face: [F; 3],
-    smooth: bool,
 }
 
 impl<F: F8> TriLanes<F> {
     #[inline(always)]
     fn new(a: &TriAttr, d: &TriData<'_>, np: &NormalPlanes, py: i32) -> Self {
-        let splat = F::splat;
         let fy = py as f32 - a.y_ref;
-        let plane = |p: &Plane| (splat(p.c), splat(p.dx), splat(p.dy * fy));
-        let [nx, ny, nz] = &np.0;
-        let n0 = d.normals[0];
         TriLanes {
-            x_ref: splat(a.x_ref),
-            planes: [plane(&a.w), plane(&a.b1), plane(&a.b2)],
-            normal_planes: [plane(nx), plane(ny), plane(nz)],
-            face: [splat(n0[0]), splat(n0[1]), splat(n0[2])],
-            smooth: d.smooth,
+            n: NormalLanes::new(a, d, np, py),
+            planes: [
+                row_plane(&a.w, fy),
+                row_plane(&a.b1, fy),
+                row_plane(&a.b2, fy),
+            ],
         }
     }
 
-    /// The unit normals of pixels `px0 .. px0 + 8` of row `py`: [`TriLanes::normal`] without
-    /// splatting the weight planes, which the caller does not need.
+    /// Unit normals (zero where degenerate), view depth `w` and the corner weights of pixels
+    /// `px0 .. px0 + 8` of the row.
     #[inline(always)]
-    fn normals(a: &TriAttr, d: &TriData<'_>, np: &NormalPlanes, py: i32, px0: i32) -> [F; 3] {
+    fn at(&self, px0: i32) -> ([F; 3], F, [F; 3]) {
+        let one = F::splat(1.0);
+        let fx = self.n.fx(px0);
+        let [pw, p1, p2] = self.planes;
+        let w = one / eval(pw, fx);
+        let b1 = eval(p1, fx) * w;
+        let b2 = eval(p2, fx) * w;
+        let b0 = (one - b1) - b2;
+        (self.n.normal(fx), w, [b0, b1, b2])
+    }
+}
+
+/// The part of [`TriLanes`] that a layout of normals alone needs: the normal planes (or the
+/// face normal) of one row, splatted. Kept apart so that those paths splat none of the weight
+/// planes (which LLVM hoisted above the branch that skipped them).
+struct NormalLanes<F: F8> {
+    x_ref: F,
+    /// `(c, dx, dy · fy)` of the normal planes, x, y and z.
+    planes: [(F, F, F); 3],
+    /// The face normal (a flat triangle's, which is not interpolated).
+    face: [F; 3],
+    smooth: bool,
+}
+
+impl<F: F8> NormalLanes<F> {
+    #[inline(always)]
+    fn new(a: &TriAttr, d: &TriData<'_>, np: &NormalPlanes, py: i32) -> Self {
         let splat = F::splat;
-        let fx = columns8::<F>(px0) - splat(a.x_ref);
-        let v = if d.smooth {
-            let fy = py as f32 - a.y_ref;
-            let [x, y, z] = &np.0;
-            let e = |p: &Plane| eval((splat(p.c), splat(p.dx), splat(p.dy * fy)), fx);
-            [e(x), e(y), e(z)]
-        } else {
-            let n0 = d.normals[0];
-            [splat(n0[0]), splat(n0[1]), splat(n0[2])]
-        };
-        normalize_or_zero8(v)
+        let fy = py as f32 - a.y_ref;
+        let [nx, ny, nz] = &np.0;
+        let n0 = d.normals[0];
+        NormalLanes {
+            x_ref: splat(a.x_ref),
+            planes: [row_plane(nx, fy), row_plane(ny, fy), row_plane(nz, fy)],
+            face: [splat(n0[0]), splat(n0[1]), splat(n0[2])],
+            smooth: d.smooth,
+        }
     }
 
     /// The offsets `px − x_ref` of pixels `px0 .. px0 + 8`.
@@ -715,27 +736,19 @@ impl<F: F8> TriLanes<F> {
     #[inline(always)]
     fn normal(&self, fx: F) -> [F; 3] {
         let v = if self.smooth {
-            let [x, y, z] = self.normal_planes;
+            let [x, y, z] = self.planes;
             [eval(x, fx), eval(y, fx), eval(z, fx)]
         } else {
             self.face
         };
         normalize_or_zero8(v)
     }
+}
 
-    /// Unit normals (zero where degenerate), view depth `w` and the corner weights of pixels
-    /// `px0 .. px0 + 8` of the row.
-    #[inline(always)]
-    fn at(&self, px0: i32) -> ([F; 3], F, [F; 3]) {
-        let one = F::splat(1.0);
-        let fx = self.fx(px0);
-        let [pw, p1, p2] = self.planes;
-        let w = one / eval(pw, fx);
-        let b1 = eval(p1, fx) * w;
-        let b2 = eval(p2, fx) * w;
-        let b0 = (one - b1) - b2;
-        (self.normal(fx), w, [b0, b1, b2])
-    }
+/// Plane `p` on the row `fy` from the set-up's reference: `(c, dx, dy · fy)`, splatted.
+#[inline(always)]
+fn row_plane<F: F8>(p: &Plane, fy: f32) -> (F, F, F) {
+    (F::splat(p.c), F::splat(p.dx), F::splat(p.dy * fy))
 }
 
 /// The pixel columns `px0 .. px0 + 8` as floats.
@@ -999,8 +1012,8 @@ mod tests {
                     assert_eq!(got, key(d.sample(b, w)));
                 }
                 // The mixed-group path's 8-lane face normal.
-                let n = TriLanes::<wide::f32x8>::normals(&a, &d, &np, py, px);
-                let n = n.map(|v| v.to_array()[0]);
+                let lanes = NormalLanes::<wide::f32x8>::new(&a, &d, &np, py);
+                let n = lanes.normal(lanes.fx(px)).map(|v| v.to_array()[0]);
                 assert_eq!(Vec3::from_array(n), got.0, "({px}, {py})");
             }
         }
@@ -1033,17 +1046,18 @@ mod tests {
         for py in [-7, 0, 5, 13] {
             let lanes = TriLanes::<wide::f32x8>::new(&a, &d, &np, py);
             for px0 in [-16, 0, 9, 8150] {
-                let simd = lanes.normal(lanes.fx(px0)).map(|v| v.to_array());
+                let simd = lanes.at(px0).0.map(|v| v.to_array());
                 // A run's columns stepped by 8 give `fx`'s offsets to the bit.
+                let alone = NormalLanes::<wide::f32x8>::new(&a, &d, &np, py);
                 let mut px = columns8::<wide::f32x8>(px0);
                 for k in 0..4 {
-                    let stepped = (px - lanes.x_ref).to_array().map(f32::to_bits);
-                    let direct = lanes.fx(px0 + 8 * k).to_array().map(f32::to_bits);
+                    let stepped = (px - alone.x_ref).to_array().map(f32::to_bits);
+                    let direct = alone.fx(px0 + 8 * k).to_array().map(f32::to_bits);
                     assert_eq!(stepped, direct, "row {py}, {px0} + 8 * {k}");
                     px += wide::f32x8::splat(8.0);
                 }
                 // The mixed-group path's normals, without the weight planes: the same bits.
-                let alone = TriLanes::<wide::f32x8>::normals(&a, &d, &np, py, px0);
+                let alone = alone.normal(alone.fx(px0));
                 assert_eq!(alone.map(|v| v.to_array()), simd, "row {py}, {px0}");
                 for (l, px) in (px0..px0 + 8).enumerate() {
                     let (fx, fy) = (px as f32 - a.x_ref, py as f32 - a.y_ref);
