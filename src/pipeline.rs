@@ -28,10 +28,10 @@ use crate::shade::{
     tile_depth_range, FlatColors, FrameLights, ShadeParams, TileColor, TileLights,
 };
 use crate::simd::{Level, F8};
-use crate::target::{split_target, Framebuffer, Target, TileTarget, TileWindow};
+use crate::target::{split_target, Framebuffer, Target, TileQueue, TileTarget, TileWindow};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
 use crate::vertex::{
-    clip_of, transform, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE,
+    clip_of, transform64, DepthFormat, ScreenVertex, Vertices, Viewport, OUT_NONFINITE,
 };
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -249,30 +249,142 @@ pub struct Renderer {
     chunks: Vec<ChunkBins>,
     lights: FrameLights,
     workers: Workers,
+    /// The tile phase's per-thread shares of the tiles ([`TileQueue`]), one per pool thread.
+    shares: Vec<std::sync::atomic::AtomicU64>,
     /// Per-material set-up flags of the current frame (kept for its allocation).
     mat_flags: Vec<u32>,
     /// [`FrontParams::batch`]: off only in a test, to compare.
     batch_front: bool,
 }
 
-/// How many tiles one rayon job of the tile phase takes at most: a 64-pixel tile's worth of
-/// pixels. Rayon splits a range only when a thread steals from it, so without a bound a thread
-/// runs its last quarter of the tiles alone while the other idles: on suzanne at 2 threads one
-/// thread was busy 2.4 ms of the tile phase and the other 1.1 ms. Tiny tiles are grouped so that
-/// the per-job cost stays small against the work.
+/// The threads of one frame's stages (vertices, front end, tiles): the calling thread
+/// (member 0) and up to `threads − 1` of the pool's threads (members 1 ..). Each member takes
+/// the stage's work from shared counters until none is left (`target::take_share`), so a
+/// helper that starts late only finds less to do, and the calling thread never waits for the
+/// pool to start.
+///
+/// Why not `pool.install` and rayon's own joins: on this project's host (a 2-vCPU VM) a pool
+/// thread that had gone to sleep took 30–60 µs to wake, and each frame had up to three such
+/// waits on its critical path (the frame handed to the pool, the front end's join, the frame
+/// handed back): suzanne 0.87, spider 0.92, cornell_box_sphere 0.93, cube 0.93 of the time
+/// without them (2 threads, medians of 11 paired ratios), sphere_1m 1.01, living_room 0.97.
+struct Team<'p> {
+    pool: &'p rayon::ThreadPool,
+    helpers: usize,
+}
+
+/// How long the calling thread spins, at most, for helpers still inside their last piece of
+/// work before it lets rayon's scope wait for them (which may sleep).
+const TEAM_SPIN: Duration = Duration::from_micros(500);
+
+impl<'p> Team<'p> {
+    fn of(pool: &'p rayon::ThreadPool) -> Team<'p> {
+        Team {
+            pool,
+            helpers: pool.current_num_threads().saturating_sub(1),
+        }
+    }
+
+    /// Runs `work(member)` on the calling thread and on up to `max_helpers` pool threads, and
+    /// returns when all have. `work` must take its share from a common source until it runs
+    /// out, and must not itself run rayon work (a member is not always a pool thread).
+    fn run(&self, max_helpers: usize, work: &(dyn Fn(usize) + Sync)) {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let helpers = self.helpers.min(max_helpers);
+        if helpers == 0 {
+            work(0);
+            return;
+        }
+        let started = AtomicUsize::new(0);
+        let finished = AtomicUsize::new(0);
+        self.pool.in_place_scope(|s| {
+            for member in 1..=helpers {
+                let (started, finished) = (&started, &finished);
+                s.spawn(move |_| {
+                    started.fetch_add(1, Ordering::AcqRel);
+                    work(member);
+                    finished.fetch_add(1, Ordering::Release);
+                });
+            }
+            work(0);
+            // A helper still inside its last piece ends it soon: wait for it spinning, not
+            // asleep. One that has not started finds nothing left; the scope waits for it.
+            let t = Instant::now();
+            let mut k = 0u32;
+            while finished.load(Ordering::Acquire) < started.load(Ordering::Acquire) {
+                std::hint::spin_loop();
+                k = k.wrapping_add(1);
+                if k % 64 == 0 && t.elapsed() > TEAM_SPIN {
+                    break;
+                }
+            }
+        });
+    }
+}
+
+/// `shares` as one share counter per pool thread (remade only after a panic took them from a
+/// frame, see `Renderer::render_into`).
+fn team_shares(
+    shares: &mut Vec<std::sync::atomic::AtomicU64>,
+    threads: usize,
+) -> &mut [std::sync::atomic::AtomicU64] {
+    if shares.len() != threads {
+        *shares = (0..threads)
+            .map(|_| std::sync::atomic::AtomicU64::new(0))
+            .collect();
+    }
+    shares
+}
+
+/// Runs `f(i, item)` once for each of `items` (the first [`limits::MAX_CHUNKS`] of them), on
+/// the team of `pool`: each member takes its own consecutive items first, then what is left of
+/// the others' (`target::take_share`).
+fn team_items<T: Send>(
+    pool: &rayon::ThreadPool,
+    shares: &mut [std::sync::atomic::AtomicU64],
+    items: impl Iterator<Item = T>,
+    f: &(dyn Fn(usize, T) + Sync),
+) {
+    let mut cells: [std::sync::Mutex<Option<T>>; limits::MAX_CHUNKS] =
+        std::array::from_fn(|_| std::sync::Mutex::new(None));
+    let mut n = 0;
+    for (cell, item) in cells.iter_mut().zip(items) {
+        *cell.get_mut().unwrap_or_else(|e| e.into_inner()) = Some(item);
+        n += 1;
+    }
+    crate::target::share_out(shares, n);
+    let shares = &*shares;
+    Team::of(pool).run(n.saturating_sub(1), &|member| {
+        while let Some(r) = crate::target::take_share(shares, member, 1) {
+            for i in r {
+                let item = cells
+                    .get(i)
+                    .and_then(|c| c.lock().unwrap_or_else(|e| e.into_inner()).take());
+                if let Some(item) = item {
+                    f(i, item);
+                }
+            }
+        }
+    });
+}
+
+/// How many tiles a member of the tile phase's team takes from the queue at once: a 64-pixel
+/// tile's worth of pixels. Each take is an atomic read-modify-write, a full fence that waits for
+/// the last tiles' stores to the target to drain, so tiny tiles are taken several at a time
+/// (see [`Workers`] for what a fence per tile cost).
 fn tiles_per_job(tile: u32) -> usize {
     (4096 / (tile as usize * tile as usize)).max(1)
 }
 
-/// The tile phase's scratch, one per pool thread, kept across frames so a steady stream of
-/// frames allocates none. A thread holds its own slot's lock while it runs one rayon job of
-/// tiles (which spawns no rayon work), so the lock is never contended nor re-entered.
+/// The tile phase's scratch, one per member of the team ([`Team`]), kept across frames so a
+/// steady stream of frames allocates none. A member holds its own slot's lock for the whole
+/// tile phase, so the lock is never contended nor re-entered.
 ///
-/// Locked once per job rather than per tile: the unlock is a full fence that waits for the
-/// tile's stores to the target to drain, where they could otherwise overlap the next tile's
-/// work (`perf` put 15% of transparency_d_tr's samples on the instruction after it). A small
-/// gain: medians of 7 paired ratios, 2 threads, 0.91–1.02 in two runs (spider, cube,
-/// transparency_d_tr, suzanne, teapot), one thread 0.96–1.01.
+/// Not locked per tile: the unlock is a full fence that waits for the tile's stores to the
+/// target to drain, where they could otherwise overlap the next tile's work (`perf` put 15% of
+/// transparency_d_tr's samples on the instruction after it). Locking once per rayon job of
+/// tiles instead of per tile had gained: medians of 7 paired ratios, 2 threads, 0.91–1.02 in
+/// two runs (spider, cube, transparency_d_tr, suzanne, teapot), one thread 0.96–1.01.
 ///
 /// A slot keeps workers for three tile sizes, so frames that alternate between the automatic
 /// choice's sizes (sparse, middling and dense scenes on one renderer) allocate none either.
@@ -283,7 +395,7 @@ struct Workers {
 /// Tile sizes a worker slot keeps a worker for: the automatic choice's three.
 const WORKER_SIZES: usize = 3;
 
-/// A pool thread's locked worker slot.
+/// A team member's locked worker slot.
 type WorkerSlot<'a> = std::sync::MutexGuard<'a, [Option<TileWorker>; WORKER_SIZES]>;
 
 impl Workers {
@@ -295,9 +407,9 @@ impl Workers {
         }
     }
 
-    /// The calling pool thread's slot, locked.
-    fn lock(&self) -> WorkerSlot<'_> {
-        let i = rayon::current_thread_index().unwrap_or(0) % self.slots.len();
+    /// Team member `member`'s slot, locked.
+    fn lock(&self, member: usize) -> WorkerSlot<'_> {
+        let i = member % self.slots.len();
         // A panic in another frame cannot leave a worker half-valid: every tile starts by
         // clearing what it uses, so a poisoned lock's worker is still good.
         self.slots[i].lock().unwrap_or_else(|e| e.into_inner())
@@ -470,13 +582,17 @@ impl Renderer {
             .thread_name(|i| format!("tegula-{i}"))
             .build()
             .map_err(|e| Error::Internal(format!("thread pool: {e}")))?;
-        let workers = Workers::new(pool.current_num_threads());
+        let threads = pool.current_num_threads();
+        let workers = Workers::new(threads);
         Ok(Renderer {
             opts,
             pool: std::sync::Arc::new(pool),
             verts: Vertices::default(),
             chunks: Vec::new(),
             lights: FrameLights::default(),
+            shares: (0..threads)
+                .map(|_| std::sync::atomic::AtomicU64::new(0))
+                .collect(),
             workers,
             mat_flags: Vec::new(),
             batch_front: true,
@@ -523,50 +639,64 @@ impl Renderer {
         let colors =
             (opts.shading == Shading::Deferred && opts.samples <= 1 && flat_frame(&params, layout))
                 .then(|| FlatColors::new(params, layout));
-        let pool = std::sync::Arc::clone(&self.pool);
-        let r = pool.install(|| {
-            let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true, colors)?;
-            stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
-            let t2 = Instant::now();
-            self.lights.prepare(scene, camera, &grid, opts.cull_lights);
-            stats.light_tile_pairs = (0..grid.count())
-                .map(|t| self.lights.binned(t) as u64)
-                .sum();
-            let t3 = Instant::now();
-            stats.light_time = t3 - t2;
+        // The calling thread runs the frame and works in its parallel stages with the pool's
+        // threads (`Team`), rather than waiting for the pool to run it: no hand-over at the
+        // frame's start and end, each of which costs a thread wake-up.
+        let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true, colors)?;
+        stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
+        let t2 = Instant::now();
+        self.lights.prepare(scene, camera, &grid, opts.cull_lights);
+        stats.light_tile_pairs = (0..grid.count())
+            .map(|t| self.lights.binned(t) as u64)
+            .sum();
+        let t3 = Instant::now();
+        stats.light_time = t3 - t2;
 
-            let tris = self.frame_tris(scene, n_chunks, vp);
-            let (shifts, n_shifts) = opts.sample_shifts(&vp);
-            let counters = TileCounters::default();
-            let ctx = TileCtx::new(
-                grid,
-                &tris,
-                layout,
-                &opts,
-                params,
-                &self.lights,
-                opts.shading,
-                &shifts[..n_shifts],
-                &counters,
-            );
-            let tiles = split_target(&mut target, &grid)?;
+        // Taken out for the tile phase (`tris` borrows the renderer), put back on every path.
+        // (`front` has made them one per pool thread.)
+        let mut shares = std::mem::take(&mut self.shares);
+        let tris = self.frame_tris(scene, n_chunks, vp);
+        let (shifts, n_shifts) = opts.sample_shifts(&vp);
+        let counters = TileCounters::default();
+        let ctx = TileCtx::new(
+            grid,
+            &tris,
+            layout,
+            &opts,
+            params,
+            &self.lights,
+            opts.shading,
+            &shifts[..n_shifts],
+            &counters,
+        );
+        let queue = TileQueue::new(&mut target, &grid, &mut shares);
+        if let Ok(queue) = &queue {
             let size = grid.tile as usize;
             let workers = &self.workers;
-            tiles
-                .into_par_iter()
-                .with_max_len(tiles_per_job(grid.tile))
-                .for_each_init(
-                    || workers.lock(),
-                    |slot, tt| run_tile(Workers::worker(slot, size), tt, &ctx),
-                );
-            stats.tile_time = t3.elapsed();
-            let load =
-                |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
-            stats.transparent_cpu_time = Duration::from_nanos(load(&counters.transparent_ns));
-            stats.depth_culled = load(&counters.depth_culled);
-            Ok(stats)
-        });
-        r
+            let per_job = tiles_per_job(grid.tile);
+            let jobs = grid.count().div_ceil(per_job);
+            Team::of(&self.pool).run(jobs.saturating_sub(1), &|member| {
+                let mut slot = workers.lock(member);
+                loop {
+                    let mut took = false;
+                    for tt in queue.take(member, per_job) {
+                        took = true;
+                        run_tile(Workers::worker(&mut slot, size), tt, &ctx);
+                    }
+                    if !took {
+                        break;
+                    }
+                }
+            });
+        }
+        let queue = queue.map(|_| ());
+        self.shares = shares;
+        queue?;
+        stats.tile_time = t3.elapsed();
+        let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+        stats.transparent_cpu_time = Duration::from_nanos(load(&counters.transparent_ns));
+        stats.depth_culled = load(&counters.depth_culled);
+        Ok(stats)
     }
 
     /// Renders with the reference ray caster instead of the rasterizer: one primary ray per
@@ -822,20 +952,28 @@ impl Renderer {
             ..FrameStats::default()
         };
         let t0 = Instant::now();
-        transform(
-            &scene.positions,
-            camera.eye,
-            &m,
-            &vp,
-            &mut self.verts,
-            self.opts.simd,
-        );
+        // In batches of consecutive vertices, at most one per chunk slot, on the team.
+        let np = scene.positions.len();
+        self.verts.screen.resize(np, ScreenVertex::default());
+        self.verts.outcode.resize(np, 0);
+        let batch = crate::vertex::BATCH.max(np.div_ceil(limits::MAX_CHUNKS));
+        let batches = scene
+            .positions
+            .chunks(batch)
+            .zip(self.verts.screen.chunks_mut(batch))
+            .zip(self.verts.outcode.chunks_mut(batch))
+            .map(|((p, s), o)| crate::vertex::Batch { p, s, o });
+        let (level, eye) = (self.opts.simd.level(), camera.eye);
+        let threads = self.pool.current_num_threads().max(1);
+        let shares = team_shares(&mut self.shares, threads);
+        team_items(&self.pool, shares, batches, &|_, b| {
+            crate::vertex::transform_batch_at(level, b, eye, &m, &vp)
+        });
         let t1 = Instant::now();
         stats.vertex_time = t1 - t0;
 
         // Contiguous chunks of the input, in parallel; bins are read back in chunk order.
         let n = scene.triangles.len();
-        let threads = rayon::current_num_threads().max(1);
         let target_chunks = (4 * threads).min(limits::MAX_CHUNKS);
         // At least one chunk per thread, even for a small scene: the front end's time is
         // then shared, and the workers wake while it runs rather than when the tiles are
@@ -869,14 +1007,17 @@ impl Renderer {
             level: self.opts.simd.level(),
             colors,
         };
-        self.chunks[..n_chunks]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(ci, chunk)| {
+        let shares = team_shares(&mut self.shares, threads);
+        team_items(
+            &self.pool,
+            shares,
+            self.chunks[..n_chunks].iter_mut(),
+            &|ci, chunk| {
                 let lo = (ci * chunk_size).min(n);
                 let hi = ((ci + 1) * chunk_size).min(n);
                 front_end(chunk, scene, lo..hi, verts, &fp);
-            });
+            },
+        );
         stats.front_time = t1.elapsed();
         self.mat_flags = mat_flags;
         for c in &self.chunks[..n_chunks] {

@@ -310,37 +310,148 @@ unsafe fn window<'a, T>(base: *mut T, grid: &TileGrid, i: usize) -> TileWindow<'
 /// fewer than `width * height` pixels (a `Target` built by hand rather than by
 /// [`Target::new`]) or the grid is not the target's size.
 pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Result<Vec<TileTarget<'a>>> {
-    let Some(n) = (t.width as usize).checked_mul(t.height as usize) else {
-        return Err(invalid!("target size {}x{} overflows", t.width, t.height));
-    };
-    // Rebuilt rather than trusted: the windows' bounds come from the grid's rects.
-    if grid.tile == 0 || *grid != TileGrid::new(t.width, t.height, grid.tile) {
-        return Err(invalid!(
-            "tile grid {grid:?} does not divide a {}x{} target",
-            t.width,
-            t.height
-        ));
-    }
-    if t.color.len() < n || t.depth.as_ref().is_some_and(|d| d.len() < n) {
-        return Err(invalid!(
-            "target buffers hold {} colour and {:?} depth pixels, {}x{} needs {n}",
-            t.color.len(),
-            t.depth.as_ref().map(|d| d.len()),
-            t.width,
-            t.height
-        ));
-    }
-    let color = t.color.as_mut_ptr();
-    let depth = t.depth.as_deref_mut().map(|d| d.as_mut_ptr());
-    Ok((0..grid.count())
-        .map(|index| TileTarget {
-            index,
-            // SAFETY: both buffers hold `n` pixels and are borrowed mutably for `'a` through
-            // `t`; the grid was checked above; each tile index occurs once.
-            color: unsafe { window(color, grid, index) },
-            depth: depth.map(|d| unsafe { window(d, grid, index) }),
+    let mut one = [std::sync::atomic::AtomicU64::new(0)];
+    let q = TileQueue::new(t, grid, &mut one)?;
+    Ok(q.take(0, grid.count()).collect())
+}
+
+/// A target's per-tile windows, each handed out once, to whichever thread asks next: the tile
+/// phase's threads take their tiles from one queue as they finish the last, with no list of
+/// windows made up front. Each taker has a share of consecutive tiles, which it takes from the
+/// front; a taker whose share is used up takes from the back of another's. So a thread's
+/// tiles lie together (neighbouring tiles written by different threads at once cost 10% of a
+/// frame: the prefetchers fetch each other's lines), and a share whose thread is late or slow
+/// is still worked off. Fails as [`split_target`] does.
+pub struct TileQueue<'a, 'q> {
+    color: std::ptr::NonNull<[u8; 4]>,
+    depth: Option<std::ptr::NonNull<f32>>,
+    grid: TileGrid,
+    /// Per taker, the tiles of its share not handed out yet: `first | end << 32`.
+    shares: &'q [std::sync::atomic::AtomicU64],
+    _borrow: std::marker::PhantomData<&'a mut [u8]>,
+}
+
+// SAFETY: the queue hands out each tile's windows at most once (a tile leaves its share's
+// range, which only shrinks, in the one `fetch_update` that hands it out; the shares are
+// disjoint and borrowed exclusively by this queue), so threads that share the queue hold
+// disjoint pixels; the windows themselves are `Send` (see `TileWindow`).
+unsafe impl Sync for TileQueue<'_, '_> {}
+// SAFETY: as for `Sync`: moving the queue moves only the right to take windows.
+unsafe impl Send for TileQueue<'_, '_> {}
+
+impl<'a, 'q> TileQueue<'a, 'q> {
+    /// The queue of `t`'s tiles on `grid`, for `shares.len()` takers (at least one), whose
+    /// counters it keeps in `shares`.
+    pub fn new(
+        t: &'a mut Target<'_>,
+        grid: &TileGrid,
+        shares: &'q mut [std::sync::atomic::AtomicU64],
+    ) -> Result<TileQueue<'a, 'q>> {
+        let Some(n) = (t.width as usize).checked_mul(t.height as usize) else {
+            return Err(invalid!("target size {}x{} overflows", t.width, t.height));
+        };
+        // Rebuilt rather than trusted: the windows' bounds come from the grid's rects.
+        if grid.tile == 0 || *grid != TileGrid::new(t.width, t.height, grid.tile) {
+            return Err(invalid!(
+                "tile grid {grid:?} does not divide a {}x{} target",
+                t.width,
+                t.height
+            ));
+        }
+        if t.color.len() < n || t.depth.as_ref().is_some_and(|d| d.len() < n) {
+            return Err(invalid!(
+                "target buffers hold {} colour and {:?} depth pixels, {}x{} needs {n}",
+                t.color.len(),
+                t.depth.as_ref().map(|d| d.len()),
+                t.width,
+                t.height
+            ));
+        }
+        let count = grid.count() as u64;
+        if shares.is_empty() || count >= 1 << 32 {
+            return Err(invalid!(
+                "{count} tiles for {} takers: use 1 or more takers and fewer than 2^32 tiles",
+                shares.len()
+            ));
+        }
+        share_out(shares, count as usize);
+        Ok(TileQueue {
+            color: std::ptr::NonNull::from(&mut t.color[..]).cast(),
+            depth: t
+                .depth
+                .as_deref_mut()
+                .map(|d| std::ptr::NonNull::from(d).cast()),
+            grid: *grid,
+            shares,
+            _borrow: std::marker::PhantomData,
         })
-        .collect())
+    }
+
+    /// For taker `taker`, the windows of up to `n` tiles not handed out yet: the next ones of
+    /// its share, or, once that is used up, the last ones of another's; none once every tile
+    /// has been handed out.
+    pub fn take(&self, taker: usize, n: usize) -> impl Iterator<Item = TileTarget<'a>> + '_ {
+        let (first, last) = take_share(self.shares, taker, n).map_or((0, 0), |r| (r.start, r.end));
+        let (color, depth, grid) = (self.color.as_ptr(), self.depth, &self.grid);
+        (first..last).map(move |index| TileTarget {
+            index,
+            // SAFETY: both buffers hold `width * height` pixels and are borrowed mutably for
+            // `'a` through the target; the grid was checked in `new`; `claim` took the indices
+            // `first .. last` out of their share for this call alone.
+            color: unsafe { window(color, grid, index) },
+            depth: depth.map(|d| unsafe { window(d.as_ptr(), grid, index) }),
+        })
+    }
+}
+
+/// Deals the indices `0 .. count` (below `2^32`) out to `shares.len()` takers: each share
+/// (`first | end << 32`) a run of consecutive ones, in taker order.
+pub(crate) fn share_out(shares: &mut [std::sync::atomic::AtomicU64], count: usize) {
+    let (m, count) = (shares.len().max(1) as u64, count as u64);
+    for (k, s) in shares.iter_mut().enumerate() {
+        let k = k as u64;
+        *s.get_mut() = (k * count / m) | ((k + 1) * count / m) << 32;
+    }
+}
+
+/// For taker `taker`, up to `n` indices not taken yet from shares dealt by [`share_out`]: the
+/// next ones of its own share, or, once that is used up, the last ones of another's (so a
+/// taker's indices lie together, and a late taker's share is still worked off); `None` once
+/// every index has been taken. Each index is taken once.
+pub(crate) fn take_share(
+    shares: &[std::sync::atomic::AtomicU64],
+    taker: usize,
+    n: usize,
+) -> Option<std::ops::Range<usize>> {
+    let m = shares.len();
+    (0..m).find_map(|k| claim(&shares[(taker + k) % m], n as u64, k != 0))
+}
+
+/// Takes up to `n` indices out of a share (`first | end << 32`), from its front or its back;
+/// `None` if it is empty.
+fn claim(
+    share: &std::sync::atomic::AtomicU64,
+    n: u64,
+    back: bool,
+) -> Option<std::ops::Range<usize>> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let mut got = None;
+    let _ = share.fetch_update(Relaxed, Relaxed, |v| {
+        let (lo, hi) = (v & 0xffff_ffff, v >> 32);
+        if lo >= hi {
+            got = None;
+            return None;
+        }
+        let k = n.clamp(1, hi - lo);
+        if back {
+            got = Some((hi - k, hi));
+            Some(lo | (hi - k) << 32)
+        } else {
+            got = Some((lo, lo + k));
+            Some((lo + k) | hi << 32)
+        }
+    });
+    got.map(|(a, b)| a as usize..b as usize)
 }
 
 #[cfg(test)]
@@ -398,6 +509,83 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn shares_hand_out_own_runs_first_then_the_others_backs() {
+        use std::sync::atomic::AtomicU64;
+        let mut shares: Vec<AtomicU64> = (0..3).map(|_| AtomicU64::new(0)).collect();
+        share_out(&mut shares, 10); // 0..3, 3..6, 6..10
+        assert_eq!(take_share(&shares, 1, 2), Some(3..5));
+        assert_eq!(
+            take_share(&shares, 1, 2),
+            Some(5..6),
+            "the rest of its own share"
+        );
+        // Its share used up, taker 1 takes the back of taker 2's, then of taker 0's.
+        assert_eq!(take_share(&shares, 1, 2), Some(8..10));
+        assert_eq!(take_share(&shares, 2, 5), Some(6..8));
+        assert_eq!(take_share(&shares, 2, 1), Some(2..3));
+        assert_eq!(take_share(&shares, 0, 9), Some(0..2));
+        assert_eq!(take_share(&shares, 0, 1), None);
+        assert_eq!(
+            take_share(&shares, 7, 1),
+            None,
+            "a taker past the shares' count"
+        );
+        share_out(&mut shares, 0);
+        assert_eq!(take_share(&shares, 0, 1), None);
+    }
+
+    #[test]
+    fn a_queue_gives_every_tile_once_to_racing_takers() {
+        use std::sync::atomic::AtomicU64;
+        let (w, h) = (203, 77);
+        for (takers, tile, n) in [(1, 8, 3), (2, 16, 1), (3, 8, 4), (5, 24, 2), (8, 8, 7)] {
+            let grid = TileGrid::new(w, h, tile);
+            let mut color = vec![[0u8; 4]; (w * h) as usize];
+            let mut t = Target::new(w, h, &mut color, None).unwrap();
+            let mut shares: Vec<AtomicU64> = (0..takers).map(|_| AtomicU64::new(0)).collect();
+            let q = TileQueue::new(&mut t, &grid, &mut shares).unwrap();
+            // More threads than takers, some with the same taker index: each tile still
+            // comes out once, whoever asks.
+            let taken = std::sync::Mutex::new(Vec::new());
+            std::thread::scope(|s| {
+                for k in 0..takers + 2 {
+                    let (q, taken) = (&q, &taken);
+                    s.spawn(move || loop {
+                        let mut got = 0;
+                        for mut tt in q.take(k % takers, n) {
+                            got += 1;
+                            for y in 0..tt.color.height() {
+                                for p in tt.color.row(y) {
+                                    p[0] += 1;
+                                }
+                            }
+                            taken.lock().unwrap().push(tt.index);
+                        }
+                        if got == 0 {
+                            break;
+                        }
+                    });
+                }
+            });
+            let mut taken = taken.into_inner().unwrap();
+            taken.sort_unstable();
+            assert_eq!(
+                taken,
+                (0..grid.count()).collect::<Vec<_>>(),
+                "{takers} takers"
+            );
+            assert!(color.iter().all(|p| p[0] == 1), "every pixel written once");
+        }
+    }
+
+    #[test]
+    fn a_queue_needs_a_taker() {
+        let mut color = vec![[0u8; 4]; 16 * 16];
+        let mut t = Target::new(16, 16, &mut color, None).unwrap();
+        assert!(TileQueue::new(&mut t, &TileGrid::new(16, 16, 8), &mut []).is_err());
     }
 
     #[test]

@@ -343,7 +343,7 @@ pub struct Vertices {
 }
 
 /// Vertices per parallel batch: large enough to amortise scheduling, small enough to balance.
-const BATCH: usize = 4096;
+pub(crate) const BATCH: usize = 4096;
 
 /// `clip = eye_rel_clip * (p - eye)` in f64, for positions whose f32 transform overflows.
 #[inline]
@@ -369,6 +369,16 @@ pub fn transform(
     out.screen.resize(n, ScreenVertex::default());
     out.outcode.resize(n, 0);
     let level = simd.level();
+    if n <= BATCH {
+        // One batch: no rayon work (a caller outside the pool would reach the global pool).
+        let batch = Batch {
+            p: positions,
+            s: &mut out.screen,
+            o: &mut out.outcode,
+        };
+        transform_batch_at(level, batch, eye, eye_rel_clip, vp);
+        return;
+    }
     positions
         .par_chunks(BATCH)
         .zip(out.screen.par_chunks_mut(BATCH))
@@ -380,14 +390,14 @@ pub fn transform(
 }
 
 /// One batch of [`transform`]: positions in, snapped vertices and outcodes out (equal lengths).
-struct Batch<'a> {
-    p: &'a [Vec3],
-    s: &'a mut [ScreenVertex],
-    o: &'a mut [u8],
+pub(crate) struct Batch<'a> {
+    pub(crate) p: &'a [Vec3],
+    pub(crate) s: &'a mut [ScreenVertex],
+    pub(crate) o: &'a mut [u8],
 }
 
 /// [`transform_batch`] in the build of `level` (one [`crate::simd::Simd::level`] returned).
-fn transform_batch_at(level: Level, b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
+pub(crate) fn transform_batch_at(level: Level, b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
     #[cfg(target_arch = "x86_64")]
     match level {
         // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`

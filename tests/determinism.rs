@@ -5,7 +5,15 @@ use support::*;
 
 fn check(scene: &tegula::Scene, cam: &tegula::Camera, w: u32, h: u32) {
     let base = render(scene, cam, w, h, 1, 64);
-    for (threads, tile) in [(2, 64), (1, 16), (2, 32), (2, 128), (3, 24)] {
+    for (threads, tile) in [
+        (2, 64),
+        (1, 16),
+        (2, 32),
+        (2, 128),
+        (3, 24),
+        (5, 32),
+        (8, 16),
+    ] {
         let fb = render(scene, cam, w, h, threads, tile);
         assert!(
             fb.color == base.color,
@@ -70,4 +78,32 @@ fn the_automatic_tile_size_picks_by_density_and_draws_the_same_bytes() {
         }
     }
     assert_eq!(picked, [64, 32], "dense then sparse");
+}
+
+#[test]
+fn a_mesh_of_many_vertex_batches_and_chunks_is_byte_identical() {
+    // A wavy 160 x 160 grid: 25,921 vertices (7 vertex batches of 4,096) and 51,200
+    // triangles, so every stage splits its work between the threads.
+    let n = 160;
+    let mut pos = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, y) = (i as f32 / n as f32 - 0.5, j as f32 / n as f32 - 0.5);
+            pos.push(glam::Vec3::new(
+                x,
+                y,
+                0.05 * (12.0 * x).sin() * (9.0 * y).cos(),
+            ));
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    let mut tris = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            tris.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            tris.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    let s = tegula::Scene::from_triangles(pos, tris).unwrap();
+    check(&s, &spec_camera(&s), 331, 197);
 }
