@@ -250,7 +250,7 @@ pub struct Renderer {
     lights: FrameLights,
     workers: Workers,
     /// The tile phase's per-thread shares of the tiles ([`TileQueue`]), one per pool thread.
-    shares: Vec<std::sync::atomic::AtomicU64>,
+    shares: Vec<crate::target::Share>,
     /// Per-material set-up flags of the current frame (kept for its allocation).
     mat_flags: Vec<u32>,
     /// [`FrontParams::batch`]: off only in a test, to compare.
@@ -325,13 +325,11 @@ impl<'p> Team<'p> {
 /// `shares` as one share counter per pool thread (remade only after a panic took them from a
 /// frame, see `Renderer::render_into`).
 fn team_shares(
-    shares: &mut Vec<std::sync::atomic::AtomicU64>,
+    shares: &mut Vec<crate::target::Share>,
     threads: usize,
-) -> &mut [std::sync::atomic::AtomicU64] {
+) -> &mut [crate::target::Share] {
     if shares.len() != threads {
-        *shares = (0..threads)
-            .map(|_| std::sync::atomic::AtomicU64::new(0))
-            .collect();
+        *shares = (0..threads).map(|_| Default::default()).collect();
     }
     shares
 }
@@ -341,7 +339,7 @@ fn team_shares(
 /// the others' (`target::take_share`).
 fn team_items<T: Send>(
     pool: &rayon::ThreadPool,
-    shares: &mut [std::sync::atomic::AtomicU64],
+    shares: &mut [crate::target::Share],
     items: impl Iterator<Item = T>,
     f: &(dyn Fn(usize, T) + Sync),
 ) {
@@ -590,9 +588,7 @@ impl Renderer {
             verts: Vertices::default(),
             chunks: Vec::new(),
             lights: FrameLights::default(),
-            shares: (0..threads)
-                .map(|_| std::sync::atomic::AtomicU64::new(0))
-                .collect(),
+            shares: (0..threads).map(|_| Default::default()).collect(),
             workers,
             mat_flags: Vec::new(),
             batch_front: true,

@@ -310,7 +310,7 @@ unsafe fn window<'a, T>(base: *mut T, grid: &TileGrid, i: usize) -> TileWindow<'
 /// fewer than `width * height` pixels (a `Target` built by hand rather than by
 /// [`Target::new`]) or the grid is not the target's size.
 pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Result<Vec<TileTarget<'a>>> {
-    let mut one = [std::sync::atomic::AtomicU64::new(0)];
+    let mut one = [Share::default()];
     let q = TileQueue::new(t, grid, &mut one)?;
     Ok(q.take(0, grid.count()).collect())
 }
@@ -327,7 +327,7 @@ pub struct TileQueue<'a, 'q> {
     depth: Option<std::ptr::NonNull<f32>>,
     grid: TileGrid,
     /// Per taker, the tiles of its share not handed out yet: `first | end << 32`.
-    shares: &'q [std::sync::atomic::AtomicU64],
+    shares: &'q [Share],
     _borrow: std::marker::PhantomData<&'a mut [u8]>,
 }
 
@@ -345,7 +345,7 @@ impl<'a, 'q> TileQueue<'a, 'q> {
     pub fn new(
         t: &'a mut Target<'_>,
         grid: &TileGrid,
-        shares: &'q mut [std::sync::atomic::AtomicU64],
+        shares: &'q mut [Share],
     ) -> Result<TileQueue<'a, 'q>> {
         let Some(n) = (t.width as usize).checked_mul(t.height as usize) else {
             return Err(invalid!("target size {}x{} overflows", t.width, t.height));
@@ -404,13 +404,22 @@ impl<'a, 'q> TileQueue<'a, 'q> {
     }
 }
 
+/// One taker's run of a [`TileQueue`] (or of another stage's items): the first index not taken
+/// yet and one past its last, in 128 bytes of their own, so that takers updating their runs do
+/// not contend for one cache line (and its prefetched neighbour). At 2 threads that made no
+/// measurable difference (medians of 15 paired ratios 0.995–0.998); with many threads taking
+/// at once it would.
+#[derive(Debug, Default)]
+#[repr(align(128))]
+pub struct Share(std::sync::atomic::AtomicU64);
+
 /// Deals the indices `0 .. count` (below `2^32`) out to `shares.len()` takers: each share
 /// (`first | end << 32`) a run of consecutive ones, in taker order.
-pub(crate) fn share_out(shares: &mut [std::sync::atomic::AtomicU64], count: usize) {
+pub(crate) fn share_out(shares: &mut [Share], count: usize) {
     let (m, count) = (shares.len().max(1) as u64, count as u64);
     for (k, s) in shares.iter_mut().enumerate() {
         let k = k as u64;
-        *s.get_mut() = (k * count / m) | ((k + 1) * count / m) << 32;
+        *s.0.get_mut() = (k * count / m) | ((k + 1) * count / m) << 32;
     }
 }
 
@@ -419,12 +428,12 @@ pub(crate) fn share_out(shares: &mut [std::sync::atomic::AtomicU64], count: usiz
 /// taker's indices lie together, and a late taker's share is still worked off); `None` once
 /// every index has been taken. Each index is taken once.
 pub(crate) fn take_share(
-    shares: &[std::sync::atomic::AtomicU64],
+    shares: &[Share],
     taker: usize,
     n: usize,
 ) -> Option<std::ops::Range<usize>> {
     let m = shares.len();
-    (0..m).find_map(|k| claim(&shares[(taker + k) % m], n as u64, k != 0))
+    (0..m).find_map(|k| claim(&shares[(taker + k) % m].0, n as u64, k != 0))
 }
 
 /// Takes up to `n` indices out of a share (`first | end << 32`), from its front or its back;
@@ -513,8 +522,7 @@ mod tests {
 
     #[test]
     fn shares_hand_out_own_runs_first_then_the_others_backs() {
-        use std::sync::atomic::AtomicU64;
-        let mut shares: Vec<AtomicU64> = (0..3).map(|_| AtomicU64::new(0)).collect();
+        let mut shares: Vec<Share> = (0..3).map(|_| Share::default()).collect();
         share_out(&mut shares, 10); // 0..3, 3..6, 6..10
         assert_eq!(take_share(&shares, 1, 2), Some(3..5));
         assert_eq!(
@@ -539,13 +547,12 @@ mod tests {
 
     #[test]
     fn a_queue_gives_every_tile_once_to_racing_takers() {
-        use std::sync::atomic::AtomicU64;
         let (w, h) = (203, 77);
         for (takers, tile, n) in [(1, 8, 3), (2, 16, 1), (3, 8, 4), (5, 24, 2), (8, 8, 7)] {
             let grid = TileGrid::new(w, h, tile);
             let mut color = vec![[0u8; 4]; (w * h) as usize];
             let mut t = Target::new(w, h, &mut color, None).unwrap();
-            let mut shares: Vec<AtomicU64> = (0..takers).map(|_| AtomicU64::new(0)).collect();
+            let mut shares: Vec<Share> = (0..takers).map(|_| Share::default()).collect();
             let q = TileQueue::new(&mut t, &grid, &mut shares).unwrap();
             // More threads than takers, some with the same taker index: each tile still
             // comes out once, whoever asks.
