@@ -39,7 +39,9 @@ use std::time::{Duration, Instant};
 /// How to render.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
-    /// Worker threads; 0 = one per CPU.
+    /// Threads that work on a frame; 0 = one per CPU. A frame runs on the thread that calls
+    /// [`Renderer::render`] and `threads − 1` of the renderer's pool threads (the pool has
+    /// `threads`; the ray caster and the diagnostic passes use all of them).
     pub threads: usize,
     /// Tile edge in pixels, a multiple of 8 in 8..=128; `None` (the default) chooses per
     /// frame with [`auto_tile_size`]. Never changes the image.
@@ -600,7 +602,7 @@ impl Renderer {
         &self.opts
     }
 
-    /// Worker threads in the pool.
+    /// Threads in the pool: [`RenderOptions::threads`], resolved.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
     }
