@@ -30,9 +30,7 @@ use crate::shade::{
 use crate::simd::{Level, F8};
 use crate::target::{split_target, Framebuffer, Target, TileQueue, TileTarget, TileWindow};
 use crate::texture::{encode_linear8, sample_bilinear, Encoding};
-use crate::vertex::{
-    clip_of, transform64, DepthFormat, ScreenVertex, Vertices, Viewport, OUT_NONFINITE,
-};
+use crate::vertex::{clip_of, transform64, DepthFormat, Vertices, Viewport, OUT_NONFINITE};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -667,8 +665,7 @@ impl Renderer {
             &shifts[..n_shifts],
             &counters,
         );
-        let queue = TileQueue::new(&mut target, &grid, &mut shares);
-        if let Ok(queue) = &queue {
+        let done = TileQueue::new(&mut target, &grid, &mut shares).map(|queue| {
             let size = grid.tile as usize;
             let workers = &self.workers;
             let per_job = tiles_per_job(grid.tile);
@@ -686,10 +683,9 @@ impl Renderer {
                     }
                 }
             });
-        }
-        let queue = queue.map(|_| ());
+        });
         self.shares = shares;
-        queue?;
+        done?;
         stats.tile_time = t3.elapsed();
         let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
         stats.transparent_cpu_time = Duration::from_nanos(load(&counters.transparent_ns));
@@ -952,15 +948,8 @@ impl Renderer {
         let t0 = Instant::now();
         // In batches of consecutive vertices, at most one per chunk slot, on the team.
         let np = scene.positions.len();
-        self.verts.screen.resize(np, ScreenVertex::default());
-        self.verts.outcode.resize(np, 0);
         let batch = crate::vertex::BATCH.max(np.div_ceil(limits::MAX_CHUNKS));
-        let batches = scene
-            .positions
-            .chunks(batch)
-            .zip(self.verts.screen.chunks_mut(batch))
-            .zip(self.verts.outcode.chunks_mut(batch))
-            .map(|((p, s), o)| crate::vertex::Batch { p, s, o });
+        let batches = crate::vertex::batches(&scene.positions, &mut self.verts, batch);
         let (level, eye) = (self.opts.simd.level(), camera.eye);
         let threads = self.pool.current_num_threads().max(1);
         let shares = team_shares(&mut self.shares, threads);

@@ -319,9 +319,10 @@ pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Result<Vec<Ti
 /// phase's threads take their tiles from one queue as they finish the last, with no list of
 /// windows made up front. Each taker has a share of consecutive tiles, which it takes from the
 /// front; a taker whose share is used up takes from the back of another's. So a thread's
-/// tiles lie together (neighbouring tiles written by different threads at once cost 10% of a
-/// frame: the prefetchers fetch each other's lines), and a share whose thread is late or slow
-/// is still worked off. Fails as [`split_target`] does.
+/// tiles lie together, and a share whose thread is late or slow is still worked off. (Tiles
+/// handed out from one shared counter, so that the two threads of a frame wrote neighbouring
+/// tiles at once, cost suzanne 10%; presumably the prefetchers fetching the neighbour's
+/// lines.) Fails as [`split_target`] does.
 pub struct TileQueue<'a, 'q> {
     color: std::ptr::NonNull<[u8; 4]>,
     depth: Option<std::ptr::NonNull<f32>>,

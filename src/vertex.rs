@@ -1,5 +1,5 @@
 //! Stage 1, the vertex phase: world-space positions to clip space, window coordinates and clip
-//! outcodes, in parallel batches.
+//! outcodes, in batches (which the renderer spreads over its threads).
 //!
 //! Output ([`Vertices`]) is split by who reads it: the clip-space position (read only for the
 //! few triangles that need clipping), the snapped window vertex (read by every triangle set-up:
@@ -10,7 +10,6 @@ use crate::limits::SUBPIXEL_ONE;
 use crate::limits::{GUARD_BAND_MARGIN_PX, GUARD_BAND_PX, SUBPIXEL_BITS};
 use crate::simd::{Level, F8, I8};
 use glam::{DVec4, Mat4, Vec3, Vec4};
-use rayon::prelude::*;
 
 /// How depth is computed and stored: the precision knob of the depth test.
 ///
@@ -342,7 +341,8 @@ pub struct Vertices {
     pub outcode: Vec<u8>,
 }
 
-/// Vertices per parallel batch: large enough to amortise scheduling, small enough to balance.
+/// Vertices per batch (at least): large enough to amortise a thread's taking it, small enough
+/// to balance.
 pub(crate) const BATCH: usize = 4096;
 
 /// `clip = eye_rel_clip * (p - eye)` in f64, for positions whose f32 transform overflows.
@@ -351,7 +351,8 @@ pub fn transform64(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4) -> DVec4 {
     eye_rel_clip.as_dmat4() * (p.as_dvec3() - eye.as_dvec3()).extend(1.0)
 }
 
-/// Transforms every position: `clip = eye_rel_clip * (p - eye)`.
+/// Transforms every position: `clip = eye_rel_clip * (p - eye)`, batch after batch on the
+/// calling thread (the renderer runs the same [`batches`] on its threads).
 ///
 /// A finite position whose f32 clip coordinates overflow keeps them (non-finite, which tells the
 /// clipper to redo it in f64 with [`transform64`]) and gets its outcode from the f64 result, so
@@ -365,35 +366,35 @@ pub fn transform(
     out: &mut Vertices,
     simd: crate::simd::Simd,
 ) {
+    let level = simd.level();
+    for b in batches(positions, out, BATCH) {
+        transform_batch_at(level, b, eye, eye_rel_clip, vp);
+    }
+}
+
+/// `out` sized for `positions`, and both cut into batches of `batch` consecutive vertices
+/// (the last may be shorter), for [`transform_batch_at`].
+pub(crate) fn batches<'a>(
+    positions: &'a [Vec3],
+    out: &'a mut Vertices,
+    batch: usize,
+) -> impl Iterator<Item = Batch<'a>> {
     let n = positions.len();
     out.screen.resize(n, ScreenVertex::default());
     out.outcode.resize(n, 0);
-    let level = simd.level();
-    if n <= BATCH {
-        // One batch: no rayon work (a caller outside the pool would reach the global pool).
-        let batch = Batch {
-            p: positions,
-            s: &mut out.screen,
-            o: &mut out.outcode,
-        };
-        transform_batch_at(level, batch, eye, eye_rel_clip, vp);
-        return;
-    }
+    let batch = batch.max(1);
     positions
-        .par_chunks(BATCH)
-        .zip(out.screen.par_chunks_mut(BATCH))
-        .zip(out.outcode.par_chunks_mut(BATCH))
-        .for_each(|((p, s), o)| {
-            let batch = Batch { p, s, o };
-            transform_batch_at(level, batch, eye, eye_rel_clip, vp);
-        });
+        .chunks(batch)
+        .zip(out.screen.chunks_mut(batch))
+        .zip(out.outcode.chunks_mut(batch))
+        .map(|((p, s), o)| Batch { p, s, o })
 }
 
 /// One batch of [`transform`]: positions in, snapped vertices and outcodes out (equal lengths).
 pub(crate) struct Batch<'a> {
-    pub(crate) p: &'a [Vec3],
-    pub(crate) s: &'a mut [ScreenVertex],
-    pub(crate) o: &'a mut [u8],
+    p: &'a [Vec3],
+    s: &'a mut [ScreenVertex],
+    o: &'a mut [u8],
 }
 
 /// [`transform_batch`] in the build of `level` (one [`crate::simd::Simd::level`] returned).
