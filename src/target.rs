@@ -434,15 +434,19 @@ pub(crate) fn take_share(
     n: usize,
 ) -> Option<std::ops::Range<usize>> {
     let m = shares.len();
-    (0..m).find_map(|k| claim(&shares[(taker + k) % m].0, n as u64, k != 0))
+    (0..m).find_map(|k| claim(&shares[(taker + k) % m].0, n as u64, k != 0, m > 1))
 }
 
 /// Takes up to `n` indices out of a share (`first | end << 32`), from its front or its back;
-/// `None` if it is empty.
+/// `None` if it is empty. With `others` (more than one taker), one at a time from the back,
+/// and from the front once at most `2n` are left: the last pieces of a stage are then short,
+/// and the takers finish together (2 threads, medians of 13 paired ratios in two runs:
+/// suzanne 0.99, spider 0.97, cornell_box_sphere 0.97, transparency_d_tr 0.95–0.99, cube 0.99).
 fn claim(
     share: &std::sync::atomic::AtomicU64,
     n: u64,
     back: bool,
+    others: bool,
 ) -> Option<std::ops::Range<usize>> {
     use std::sync::atomic::Ordering::Relaxed;
     let mut got = None;
@@ -452,7 +456,11 @@ fn claim(
             got = None;
             return None;
         }
-        let k = n.clamp(1, hi - lo);
+        let k = if others && (back || hi - lo <= 2 * n) {
+            1
+        } else {
+            n.clamp(1, hi - lo)
+        };
         if back {
             got = Some((hi - k, hi));
             Some(lo | (hi - k) << 32)
@@ -524,24 +532,33 @@ mod tests {
     #[test]
     fn shares_hand_out_own_runs_first_then_the_others_backs() {
         let mut shares: Vec<Share> = (0..3).map(|_| Share::default()).collect();
-        share_out(&mut shares, 10); // 0..3, 3..6, 6..10
-        assert_eq!(take_share(&shares, 1, 2), Some(3..5));
-        assert_eq!(
-            take_share(&shares, 1, 2),
-            Some(5..6),
-            "the rest of its own share"
-        );
-        // Its share used up, taker 1 takes the back of taker 2's, then of taker 0's.
-        assert_eq!(take_share(&shares, 1, 2), Some(8..10));
-        assert_eq!(take_share(&shares, 2, 5), Some(6..8));
-        assert_eq!(take_share(&shares, 2, 1), Some(2..3));
-        assert_eq!(take_share(&shares, 0, 9), Some(0..2));
+        share_out(&mut shares, 30); // 0..10, 10..20, 20..30
+        assert_eq!(take_share(&shares, 1, 3), Some(10..13));
+        assert_eq!(take_share(&shares, 1, 3), Some(13..16));
+        // Once at most twice the piece is left, one at a time.
+        for i in 16..20 {
+            assert_eq!(take_share(&shares, 1, 3), Some(i..i + 1), "its run's end");
+        }
+        // Its run used up, taker 1 takes from the back of taker 2's, one at a time.
+        assert_eq!(take_share(&shares, 1, 3), Some(29..30));
+        assert_eq!(take_share(&shares, 2, 3), Some(20..23));
+        for i in 23..29 {
+            assert_eq!(take_share(&shares, 2, 3), Some(i..i + 1));
+        }
+        // Taker 2's run gone too: both now take the back of taker 0's.
+        assert_eq!(take_share(&shares, 2, 5), Some(9..10));
+        assert_eq!(take_share(&shares, 1, 5), Some(8..9));
+        assert_eq!(take_share(&shares, 0, 3), Some(0..3));
+        let rest: Vec<_> = std::iter::from_fn(|| take_share(&shares, 7, 2)).collect();
+        assert_eq!(rest, (3..8).rev().map(|i| i..i + 1).collect::<Vec<_>>());
         assert_eq!(take_share(&shares, 0, 1), None);
-        assert_eq!(
-            take_share(&shares, 7, 1),
-            None,
-            "a taker past the shares' count"
-        );
+        // A lone taker gets its pieces whole, to the end.
+        let mut one = [Share::default()];
+        share_out(&mut one, 10);
+        assert_eq!(take_share(&one, 0, 4), Some(0..4));
+        assert_eq!(take_share(&one, 0, 4), Some(4..8));
+        assert_eq!(take_share(&one, 0, 4), Some(8..10));
+        assert_eq!(take_share(&one, 0, 4), None);
         share_out(&mut shares, 0);
         assert_eq!(take_share(&shares, 0, 1), None);
     }
