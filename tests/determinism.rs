@@ -107,3 +107,54 @@ fn a_mesh_of_many_vertex_batches_and_chunks_is_byte_identical() {
     let s = tegula::Scene::from_triangles(pos, tris).unwrap();
     check(&s, &spec_camera(&s), 331, 197);
 }
+
+#[test]
+fn frames_do_not_depend_on_the_calling_thread() {
+    use rayon::prelude::*;
+    use tegula::{Encoding, Framebuffer, RenderOptions, Renderer};
+    // The calling thread works on its frames (see `pipeline::Team`): a renderer used from
+    // another thread than the one that made it, and renderers called from inside another
+    // rayon pool's workers, several at once, draw the same bytes.
+    let s = load_spec(&find_model("spider/spider.obj").expect("committed model"));
+    let cam = spec_camera(&s);
+    let (w, h) = (257, 171);
+    let base = render(&s, &cam, w, h, 1, 32);
+    let opts = RenderOptions {
+        threads: 2,
+        tile_size: Some(32),
+        encoding: Encoding::Linear,
+        ..RenderOptions::default()
+    };
+    let mut r = Renderer::new(opts.clone()).unwrap();
+    let moved = std::thread::scope(|t| {
+        t.spawn(|| {
+            let mut fb = Framebuffer::new(w, h, true).unwrap();
+            for _ in 0..3 {
+                r.render(&s, &cam, &mut fb).unwrap();
+            }
+            fb
+        })
+        .join()
+        .unwrap()
+    });
+    assert!(
+        moved.color == base.color && moved.depth == base.depth,
+        "another thread"
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap();
+    let frames: Vec<Framebuffer> = pool.install(|| {
+        (0..6)
+            .into_par_iter()
+            .map(|_| render_with(&s, &cam, w, h, opts.clone()))
+            .collect()
+    });
+    for fb in frames {
+        assert!(
+            fb.color == base.color && fb.depth == base.depth,
+            "inside a pool"
+        );
+    }
+}
