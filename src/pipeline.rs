@@ -249,7 +249,8 @@ pub struct Renderer {
     chunks: Vec<ChunkBins>,
     lights: FrameLights,
     workers: Workers,
-    /// The tile phase's per-thread shares of the tiles ([`TileQueue`]), one per pool thread.
+    /// The stages' per-thread runs of their items ([`TileQueue`], `team_items`), one per pool
+    /// thread.
     shares: Vec<crate::target::Share>,
     /// Per-material set-up flags of the current frame (kept for its allocation).
     mat_flags: Vec<u32>,
@@ -320,18 +321,6 @@ impl<'p> Team<'p> {
             }
         });
     }
-}
-
-/// `shares` as one share counter per pool thread (remade only after a panic took them from a
-/// frame, see `Renderer::render_into`).
-fn team_shares(
-    shares: &mut Vec<crate::target::Share>,
-    threads: usize,
-) -> &mut [crate::target::Share] {
-    if shares.len() != threads {
-        *shares = (0..threads).map(|_| Default::default()).collect();
-    }
-    shares
 }
 
 /// Runs `f(i, item)` once for each of `items` (the first [`limits::MAX_CHUNKS`] of them), on
@@ -648,10 +637,7 @@ impl Renderer {
         let t3 = Instant::now();
         stats.light_time = t3 - t2;
 
-        // Taken out for the tile phase (`tris` borrows the renderer), put back on every path.
-        // (`front` has made them one per pool thread.)
-        let mut shares = std::mem::take(&mut self.shares);
-        let tris = self.frame_tris(scene, n_chunks, vp);
+        let tris = frame_tris(&self.chunks, &self.verts, scene, n_chunks, vp);
         let (shifts, n_shifts) = opts.sample_shifts(&vp);
         let counters = TileCounters::default();
         let ctx = TileCtx::new(
@@ -665,27 +651,24 @@ impl Renderer {
             &shifts[..n_shifts],
             &counters,
         );
-        let done = TileQueue::new(&mut target, &grid, &mut shares).map(|queue| {
-            let size = grid.tile as usize;
-            let workers = &self.workers;
-            let per_job = tiles_per_job(grid.tile);
-            let jobs = grid.count().div_ceil(per_job);
-            Team::of(&self.pool).run(jobs.saturating_sub(1), &|member| {
-                let mut slot = workers.lock(member);
-                loop {
-                    let mut took = false;
-                    for tt in queue.take(member, per_job) {
-                        took = true;
-                        run_tile(Workers::worker(&mut slot, size), tt, &ctx);
-                    }
-                    if !took {
-                        break;
-                    }
+        let queue = TileQueue::new(&mut target, &grid, &mut self.shares)?;
+        let size = grid.tile as usize;
+        let workers = &self.workers;
+        let per_job = tiles_per_job(grid.tile);
+        let jobs = grid.count().div_ceil(per_job);
+        Team::of(&self.pool).run(jobs.saturating_sub(1), &|member| {
+            let mut slot = workers.lock(member);
+            loop {
+                let mut took = false;
+                for tt in queue.take(member, per_job) {
+                    took = true;
+                    run_tile(Workers::worker(&mut slot, size), tt, &ctx);
                 }
-            });
+                if !took {
+                    break;
+                }
+            }
         });
-        self.shares = shares;
-        done?;
         stats.tile_time = t3.elapsed();
         let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
         stats.transparent_cpu_time = Duration::from_nanos(load(&counters.transparent_ns));
@@ -758,7 +741,7 @@ impl Renderer {
             let t0 = Instant::now();
             self.lights.prepare(scene, camera, &grid, opts.cull_lights);
             let rays = RayFrame::new(camera, w, h);
-            let tris = self.frame_tris(scene, 0, Viewport::new(w, h));
+            let tris = frame_tris(&self.chunks, &self.verts, scene, 0, Viewport::new(w, h));
             let shifts = [[0, 0]];
             let counters = TileCounters::default();
             let ctx = TileCtx::new(
@@ -844,7 +827,7 @@ impl Renderer {
         let pool = std::sync::Arc::clone(&self.pool);
         let r = pool.install(|| {
             let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, true, None)?;
-            let tris = self.frame_tris(scene, n_chunks, vp);
+            let tris = frame_tris(&self.chunks, &self.verts, scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<u32>> = (0..grid.count())
                 .into_par_iter()
@@ -883,7 +866,7 @@ impl Renderer {
         pool.install(|| {
             // Every triangle: one that covers no pixel centre still has edges near some.
             let (grid, vp, n_chunks, _) = self.front(scene, camera, width, height, false, None)?;
-            let tris = self.frame_tris(scene, n_chunks, vp);
+            let tris = frame_tris(&self.chunks, &self.verts, scene, n_chunks, vp);
             let size = grid.tile as usize;
             let tiles: Vec<Vec<bool>> = (0..grid.count())
                 .into_par_iter()
@@ -911,16 +894,6 @@ impl Renderer {
                 .collect();
             Ok(assemble(&grid, &tiles, false))
         })
-    }
-
-    fn frame_tris<'a>(&'a self, scene: &'a Scene, n_chunks: usize, vp: Viewport) -> FrameTris<'a> {
-        FrameTris {
-            chunks: &self.chunks[..n_chunks],
-            scene,
-            verts: &self.verts,
-            vp,
-            shift: [0, 0],
-        }
     }
 
     /// Vertex phase and front end (clip, set-up, binning) into `self.chunks`; `drop_uncovered`
@@ -952,8 +925,7 @@ impl Renderer {
         let batches = crate::vertex::batches(&scene.positions, &mut self.verts, batch);
         let (level, eye) = (self.opts.simd.level(), camera.eye);
         let threads = self.pool.current_num_threads().max(1);
-        let shares = team_shares(&mut self.shares, threads);
-        team_items(&self.pool, shares, batches, &|_, b| {
+        team_items(&self.pool, &mut self.shares, batches, &|_, b| {
             crate::vertex::transform_batch_at(level, b, eye, &m, &vp)
         });
         let t1 = Instant::now();
@@ -994,10 +966,9 @@ impl Renderer {
             level: self.opts.simd.level(),
             colors,
         };
-        let shares = team_shares(&mut self.shares, threads);
         team_items(
             &self.pool,
-            shares,
+            &mut self.shares,
             self.chunks[..n_chunks].iter_mut(),
             &|ci, chunk| {
                 let lo = (ci * chunk_size).min(n);
@@ -1011,6 +982,25 @@ impl Renderer {
             stats.front += c.stats;
         }
         Ok((grid, vp, n_chunks, stats))
+    }
+}
+
+/// The frame's triangles as the tiles read them: the first `n_chunks` chunks' bins, over the
+/// vertex phase's `verts`. (A function of the fields, not a method, so that the tile phase can
+/// still borrow the renderer's other fields mutably.)
+fn frame_tris<'a>(
+    chunks: &'a [ChunkBins],
+    verts: &'a Vertices,
+    scene: &'a Scene,
+    n_chunks: usize,
+    vp: Viewport,
+) -> FrameTris<'a> {
+    FrameTris {
+        chunks: &chunks[..n_chunks],
+        scene,
+        verts,
+        vp,
+        shift: [0, 0],
     }
 }
 

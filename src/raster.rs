@@ -902,8 +902,7 @@ fn walk_column<F: F8>(
         }
         return;
     }
-    // The column's rows as exact rows of the tile buffers, so the loop indexes them without a
-    // bounds check per row (the column's `lx + 8 <= size` is the same for every row).
+    // The tile buffers from the column's first row on (`ColumnRows::walk` cuts them in rows).
     let first = (py0 - r.y0) as usize * size;
     let depth: &mut [f32] = bytemuck::cast_slice_mut(f.depth);
     let vis: &mut [i32] = bytemuck::cast_slice_mut(f.vis);
