@@ -483,8 +483,12 @@ pub fn counting_sort(pairs: &[(u32, u32)], n: usize, start: &mut Vec<u32>, list:
     for &(k, _) in pairs {
         start[k as usize + 1] += 1;
     }
-    for i in 0..n {
-        start[i + 1] += start[i];
+    // The running sum in a register: written as `start[i + 1] += start[i]`, each step waited
+    // for the last one's store: one dependent load per key.
+    let mut sum = 0;
+    for s in start.iter_mut() {
+        sum += *s;
+        *s = sum;
     }
     list.clear();
     list.resize(pairs.len(), 0);
@@ -495,9 +499,7 @@ pub fn counting_sort(pairs: &[(u32, u32)], n: usize, start: &mut Vec<u32>, list:
         list[*f as usize] = v;
         *f += 1;
     }
-    for i in (1..=n).rev() {
-        start[i] = start[i - 1];
-    }
+    start.copy_within(0..n, 1);
     start[0] = 0;
 }
 
@@ -541,5 +543,38 @@ mod tests {
         assert_eq!(c.bin(12), &[] as &[u32]);
         assert_eq!(c.bin(15), &[STORED | 1]);
         assert_eq!(c.bin(5), &[STORED | 1]);
+    }
+
+    #[test]
+    fn counting_sort_matches_a_stable_sort() {
+        // Keys in 0..n with empty keys, repeats and both ends; then no pairs at all (which
+        // must still leave `n + 1` zero offsets); buffers reused from the last call.
+        let (mut start, mut list) = (vec![7; 3], vec![9; 40]);
+        let mut seed = 12345u32;
+        for (n, count) in [(1usize, 5usize), (9, 0), (37, 200), (2041, 700), (3, 1)] {
+            let pairs: Vec<(u32, u32)> = (0..count as u32)
+                .map(|v| {
+                    seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    ((seed >> 8) % n as u32, v)
+                })
+                .collect();
+            counting_sort(&pairs, n, &mut start, &mut list);
+            let mut sorted = pairs.clone();
+            sorted.sort_by_key(|&(k, _)| k);
+            assert_eq!(start.len(), n + 1);
+            assert_eq!(list, sorted.iter().map(|&(_, v)| v).collect::<Vec<_>>());
+            for k in 0..n {
+                let want: Vec<u32> = sorted
+                    .iter()
+                    .filter(|p| p.0 == k as u32)
+                    .map(|p| p.1)
+                    .collect();
+                assert_eq!(
+                    &list[start[k] as usize..start[k + 1] as usize],
+                    &want[..],
+                    "key {k}"
+                );
+            }
+        }
     }
 }
