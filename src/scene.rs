@@ -197,7 +197,9 @@ impl Lights {
 pub enum Normals {
     /// One normal per vertex, interpolated and re-normalized per pixel.
     PerVertex(Vec<Vec3>),
-    /// One flat normal per triangle (the mesh had none); no interpolation.
+    /// One flat normal per triangle, not necessarily of unit length; no interpolation.
+    /// [`SceneBuilder::build`] gives it to a mesh without normals (the faces' own) and to one
+    /// whose every triangle has three equal vertex normals (those).
     PerTriangle(Vec<Vec3>),
 }
 
@@ -536,12 +538,20 @@ impl SceneBuilder {
                     *v = (pos.len() - 1) as u32;
                 }
             }
-            (
-                pos,
-                Normals::PerVertex(nrm),
-                self.any_texcoord.then_some(tc),
-                tris,
-            )
+            // Three equal corner normals interpolate, and re-normalize, to that normal at every
+            // pixel: where every triangle has them (a flat-shaded mesh exported with its
+            // normals), the scene is flat, and renders on the paths that take one normal per
+            // triangle, which skip the per-pixel interpolation.
+            let flat = tris.iter().all(|t| {
+                let n = t.map(|v| nrm[v as usize]);
+                n[0] == n[1] && n[1] == n[2]
+            });
+            let normals = if flat {
+                Normals::PerTriangle(tris.iter().map(|t| nrm[t[0] as usize]).collect())
+            } else {
+                Normals::PerVertex(nrm)
+            };
+            (pos, normals, self.any_texcoord.then_some(tc), tris)
         };
         let triangle_materials = if self.materials_of.iter().all(|&m| m == 0) {
             Vec::new()

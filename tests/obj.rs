@@ -20,9 +20,9 @@ fn parse(text: &[u8]) -> tegula::Result<tegula::Loaded> {
 
 #[test]
 fn fan_triangulation_negative_indices_and_smooth_or_flat_faces() {
-    let obj = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 1.5 0\nvn 0 0 3\n\
+    let obj = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 1.5 0\nvn 0 1 0\nvn 0 0 3\n\
                 f 1 2 3 4 5\n\
-                f -5//-1 -4//-1 -3//-1\n";
+                f -5//-1 -4//-1 -3//-2\n";
     let l = parse(obj).unwrap();
     let s = &l.scene;
     // A pentagon becomes 3 triangles, plus one smooth triangle.
@@ -43,7 +43,39 @@ fn fan_triangulation_negative_indices_and_smooth_or_flat_faces() {
         Vec3::new(0.0, 0.0, 3.0),
         "vn kept as given"
     );
+    assert_eq!(n[t[2] as usize], Vec3::Y);
     assert!(l.warnings.is_empty(), "{:?}", l.warnings);
+}
+
+#[test]
+fn faces_whose_vertex_normals_agree_make_a_flat_scene() {
+    // Every face's corners share one normal (a flat-shaded export with its normals), and the
+    // flat faces without any get their own: one normal per triangle, as given (not
+    // normalized: shading normalizes).
+    let obj = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 2\nvn 1 0 0\n\
+                f 1//1 2//1 3//1\n\
+                f 1//2 3//2 4//2\n\
+                f 2 3 4\n";
+    let s = parse(obj).unwrap().scene;
+    let Normals::PerTriangle(n) = &s.normals else {
+        panic!("expected one normal per triangle, got {:?}", s.normals)
+    };
+    assert_eq!(n, &[Vec3::new(0.0, 0.0, 2.0), Vec3::X, Vec3::Z]);
+    // Equal as values but for one component's sign bit: still equal corner normals.
+    let signed = parse(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nvn 0 0 1\nvn -0 0 1\nf 1//1 2//2 3//1\n")
+        .unwrap()
+        .scene;
+    assert!(matches!(signed.normals, Normals::PerTriangle(_)));
+    // One corner differs by one ulp: interpolated per pixel.
+    let off = parse(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nvn 0 0 1\nvn 0 0 1.0000001\nf 1//1 2//2 3//1\n")
+        .unwrap()
+        .scene;
+    assert!(matches!(off.normals, Normals::PerVertex(_)));
+    // A NaN normal equals nothing, itself included: not flat, and not silently replaced.
+    let nan = parse(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nvn nan 0 1\nf 1//1 2//1 3//1\n")
+        .unwrap()
+        .scene;
+    assert!(matches!(nan.normals, Normals::PerVertex(_)));
 }
 
 #[test]

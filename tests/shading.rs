@@ -343,3 +343,43 @@ fn flat_tiles_shade_alike_with_and_without_the_front_ends_colours() {
     assert_eq!(differing_pixels(&culled, &forward), 0);
     assert!(culled.depth == plain.depth);
 }
+
+#[test]
+fn equal_vertex_normals_render_as_their_interpolation_does() {
+    // transparency_d_tr's every face has one normal at its three corners: the scene keeps one
+    // per triangle, and renders on the flat paths. Its per-vertex form interpolates them per
+    // pixel, which differs from the normal itself by rounding alone.
+    let flat = load_spec(&find_model("transparency_d_tr/tr-and-d-issue-43.obj").unwrap());
+    let tegula::scene::Normals::PerTriangle(nf) = &flat.normals else {
+        panic!("expected one normal per triangle")
+    };
+    let mut nv = vec![Vec3::ZERO; flat.positions.len()];
+    for (t, &n) in flat.triangles.iter().zip(nf) {
+        for &v in t {
+            nv[v as usize] = n;
+        }
+    }
+    for (t, &n) in flat.triangles.iter().zip(nf) {
+        assert!(t.iter().all(|&v| nv[v as usize] == n), "a vertex of two normals");
+    }
+    let mut smooth = flat.clone();
+    smooth.normals = tegula::scene::Normals::PerVertex(nv);
+    let cam = spec_camera(&flat);
+    let (w, h) = (640, 360);
+    for shading in [Shading::Deferred, Shading::Forward] {
+        let a = render_with(&flat, &cam, w, h, opts(shading));
+        let b = render_with(&smooth, &cam, w, h, opts(shading));
+        let drawn = a.color.iter().filter(|p| **p != a.color[0]).count();
+        assert!(drawn > 10_000, "{shading:?}: {drawn} pixels drawn");
+        assert!(a.depth == b.depth, "{shading:?}: depth differs");
+        let worst = a
+            .color
+            .iter()
+            .zip(&b.color)
+            .flat_map(|(p, q)| (0..4).map(move |c| p[c].abs_diff(q[c])))
+            .max();
+        assert!(worst <= Some(1), "{shading:?}: a channel differs by {worst:?}");
+        let differ = differing_pixels(&a, &b);
+        assert!(differ * 1000 <= drawn, "{shading:?}: {differ} of {drawn} differ");
+    }
+}
