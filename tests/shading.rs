@@ -360,7 +360,10 @@ fn equal_vertex_normals_render_as_their_interpolation_does() {
         }
     }
     for (t, &n) in flat.triangles.iter().zip(nf) {
-        assert!(t.iter().all(|&v| nv[v as usize] == n), "a vertex of two normals");
+        assert!(
+            t.iter().all(|&v| nv[v as usize] == n),
+            "a vertex of two normals"
+        );
     }
     let mut smooth = flat.clone();
     smooth.normals = tegula::scene::Normals::PerVertex(nv);
@@ -378,8 +381,14 @@ fn equal_vertex_normals_render_as_their_interpolation_does() {
             .zip(&b.color)
             .flat_map(|(p, q)| (0..4).map(move |c| p[c].abs_diff(q[c])))
             .max();
-        assert!(worst <= Some(1), "{shading:?}: a channel differs by {worst:?}");
+        assert!(
+            worst <= Some(1),
+            "{shading:?}: a channel differs by {worst:?}"
+        );
         let differ = differing_pixels(&a, &b);
-        assert!(differ * 1000 <= drawn, "{shading:?}: {differ} of {drawn} differ");
+        assert!(
+            differ * 1000 <= drawn,
+            "{shading:?}: {differ} of {drawn} differ"
+        );
     }
 }
