@@ -18,7 +18,7 @@ use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
 use crate::target::TileWindow;
-use crate::texture::{encode8, Encoding};
+use crate::texture::{encode8, encode8_grey, Encoding};
 use glam::{Mat4, Vec3};
 
 /// A tile's linear colour, one plane per channel (SoA, so shading and resolve run 8 pixels at a
@@ -747,6 +747,10 @@ struct OneLight<F: F8> {
     color: [F; 3],
     diffuse: [F; 3],
     bg: [u8; 4],
+    /// Ambient, light and material colours each grey (three bitwise-equal channels, as under
+    /// the spec's lighting): the three channels are the same operations on the same values,
+    /// so one is computed and encoded, and stored in all three.
+    grey: bool,
 }
 
 impl<F: F8> OneLight<F> {
@@ -763,12 +767,15 @@ impl<F: F8> OneLight<F> {
         if !plain {
             return None;
         }
+        let diffuse = scene.materials.first().map_or(Vec3::ZERO, |m| m.diffuse);
+        let grey = |v: Vec3| v.x.to_bits() == v.y.to_bits() && v.y.to_bits() == v.z.to_bits();
         Some(OneLight {
             ambient: splat3::<F>(scene.lights.ambient),
             dir: splat3::<F>(light.direction),
             color: splat3::<F>(light.color),
-            diffuse: splat3::<F>(scene.materials.first().map_or(Vec3::ZERO, |m| m.diffuse)),
+            diffuse: splat3::<F>(diffuse),
             bg: p.background,
+            grey: grey(scene.lights.ambient) && grey(light.color) && grey(diffuse),
         })
     }
 
@@ -785,9 +792,35 @@ impl<F: F8> OneLight<F> {
         ]
     }
 
+    /// [`OneLight::rgb`]'s red channel alone: every channel, where the colours are grey.
+    #[inline(always)]
+    fn red(&self, n: [F; 3]) -> F {
+        let (a, d, c, m) = (self.ambient, self.dir, self.color, self.diffuse);
+        let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
+        m[0] * (a[0] + c[0] * ndl)
+    }
+
     /// Shades and encodes the tile's groups into its target rows.
     #[inline(always)]
     fn groups(
+        &self,
+        rect: &TileRect,
+        raster: &TileRaster,
+        g: &GBuffer,
+        size: usize,
+        rows: &mut TileWindow<'_, [u8; 4]>,
+    ) {
+        // A loop for each, so neither has the choice in it.
+        if self.grey {
+            self.groups_in::<true>(rect, raster, g, size, rows)
+        } else {
+            self.groups_in::<false>(rect, raster, g, size, rows)
+        }
+    }
+
+    /// [`OneLight::groups`], with one channel computed for all three where `GREY`.
+    #[inline(always)]
+    fn groups_in<const GREY: bool>(
         &self,
         rect: &TileRect,
         raster: &TileRaster,
@@ -816,7 +849,11 @@ impl<F: F8> OneLight<F> {
                 } else {
                     let i = gx * 8;
                     let n = [group8::<F>(nx, i), group8::<F>(ny, i), group8::<F>(nz, i)];
-                    encode8(Encoding::Linear, self.rgb(n), !empty, self.bg)
+                    if GREY {
+                        encode8_grey(self.red(n), !empty, self.bg)
+                    } else {
+                        encode8(Encoding::Linear, self.rgb(n), !empty, self.bg)
+                    }
                 };
                 put_pixels(row, gx, px);
             }
@@ -1056,6 +1093,42 @@ mod tests {
                     assert_eq!(px == [10, 20, 30, 40], !covered, "pixel {x},{y}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn grey_one_light_shader_matches_the_general_one() {
+        // The spec's lighting and grey: one channel computed for three. Any channel of any of
+        // the three colours off grey (by one bit) takes the three-channel loop.
+        let mut s = Scene::new();
+        s.lights = crate::scene::Lights::scene_spec();
+        s.materials[0].diffuse = Vec3::splat(0.8);
+        let p = ShadeParams::new(&s, Encoding::Linear, [10, 20, 30, 40]);
+        assert!(OneLight::<f32x8>::of(&p, plain()).unwrap().grey);
+        for (w, h, seed) in [(32, 32, 5), (29, 21, 6)] {
+            let (r, g) = tile(32, seed);
+            let one = shade(&p, &r, &g, w, h, true);
+            assert_eq!(one, shade(&p, &r, &g, w, h, false), "{w}x{h}");
+            let lit = one.iter().filter(|px| px[3] == 255).count();
+            assert!(
+                one.iter()
+                    .any(|px| px[3] == 255 && px[0] > 40 && px[0] == px[1]),
+                "{lit} lit pixels, none grey"
+            );
+        }
+        let off = |v: Vec3| Vec3::new(v.x, f32::from_bits(v.y.to_bits() + 1), v.z);
+        for k in 0..3 {
+            let mut t = s.clone();
+            match k {
+                0 => t.lights.ambient = off(t.lights.ambient),
+                1 => t.lights.directional[0].color = off(t.lights.directional[0].color),
+                _ => t.materials[0].diffuse = off(t.materials[0].diffuse),
+            }
+            let p = ShadeParams::new(&t, Encoding::Linear, [0; 4]);
+            assert!(
+                !OneLight::<f32x8>::of(&p, plain()).unwrap().grey,
+                "colour {k}"
+            );
         }
     }
 

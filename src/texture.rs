@@ -124,6 +124,17 @@ pub(crate) fn encode8<F: F8>(
     }
 }
 
+/// [`encode8`] of linear grey pixels: the colour `(v, v, v)` per lane, with `v` encoded once.
+#[inline(always)]
+pub(crate) fn encode8_grey<F: F8>(v: F, covered: F::I, bg: [u8; 4]) -> [[u8; 4]; 8] {
+    let u = unorm8(v);
+    let packed = u | u.shl::<8>() | u.shl::<16>() | F::I::splat(255 << 24);
+    let out = covered
+        .blend(packed, F::I::splat(u32::from_le_bytes(bg) as i32))
+        .to_array();
+    out.map(|v| (v as u32).to_le_bytes())
+}
+
 /// How colour textures are looked up (the render option [`crate::RenderOptions::filter`]).
 ///
 /// It applies to diffuse (`map_Kd`) textures only. The `map_d` cut-out alpha test stays
