@@ -783,8 +783,8 @@ impl<F: F8> OneLight<F> {
     /// Written out, not `array::from_fn`: its closure was compiled out of line, without AVX2.
     #[inline(always)]
     fn rgb(&self, n: [F; 3]) -> [F; 3] {
-        let (a, d, c, m) = (self.ambient, self.dir, self.color, self.diffuse);
-        let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
+        let (a, c, m) = (self.ambient, self.color, self.diffuse);
+        let ndl = self.n_dot_l(n);
         [
             m[0] * (a[0] + c[0] * ndl),
             m[1] * (a[1] + c[1] * ndl),
@@ -795,9 +795,14 @@ impl<F: F8> OneLight<F> {
     /// [`OneLight::rgb`]'s red channel alone: every channel, where the colours are grey.
     #[inline(always)]
     fn red(&self, n: [F; 3]) -> F {
-        let (a, d, c, m) = (self.ambient, self.dir, self.color, self.diffuse);
-        let ndl = F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
-        m[0] * (a[0] + c[0] * ndl)
+        self.diffuse[0] * (self.ambient[0] + self.color[0] * self.n_dot_l(n))
+    }
+
+    /// `max(0, n · l)`, as [`lit`] computes it.
+    #[inline(always)]
+    fn n_dot_l(&self, n: [F; 3]) -> F {
+        let d = self.dir;
+        F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2])
     }
 
     /// Shades and encodes the tile's groups into its target rows.

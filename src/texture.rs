@@ -105,10 +105,7 @@ pub(crate) fn encode8<F: F8>(
     match enc {
         Encoding::Linear => {
             let [r, g, b] = rgb;
-            let packed =
-                unorm8(r) | unorm8(g).shl::<8>() | unorm8(b).shl::<16>() | F::I::splat(255 << 24);
-            let out = covered.blend(packed, F::I::splat(bg32 as i32)).to_array();
-            out.map(|v| (v as u32).to_le_bytes())
+            pack8::<F>([unorm8(r), unorm8(g), unorm8(b)], covered, bg32)
         }
         enc => {
             let m = covered.to_array();
@@ -128,10 +125,14 @@ pub(crate) fn encode8<F: F8>(
 #[inline(always)]
 pub(crate) fn encode8_grey<F: F8>(v: F, covered: F::I, bg: [u8; 4]) -> [[u8; 4]; 8] {
     let u = unorm8(v);
-    let packed = u | u.shl::<8>() | u.shl::<16>() | F::I::splat(255 << 24);
-    let out = covered
-        .blend(packed, F::I::splat(u32::from_le_bytes(bg) as i32))
-        .to_array();
+    pack8::<F>([u; 3], covered, u32::from_le_bytes(bg))
+}
+
+/// Encoded channels as RGBA8 pixels, alpha 255 where `covered`, `bg` elsewhere.
+#[inline(always)]
+fn pack8<F: F8>([r, g, b]: [F::I; 3], covered: F::I, bg: u32) -> [[u8; 4]; 8] {
+    let packed = r | g.shl::<8>() | b.shl::<16>() | F::I::splat(255 << 24);
+    let out = covered.blend(packed, F::I::splat(bg as i32)).to_array();
     out.map(|v| (v as u32).to_le_bytes())
 }
 
