@@ -86,7 +86,9 @@ pub struct GBuffer {
     size: usize,
     /// The layout the buffers were last filled with.
     pub layout: GBufferLayout,
-    /// Unit normal, world space (zero where no triangle or a degenerate normal).
+    /// Unit normal, world space (zero where the normal is degenerate). Where no triangle
+    /// is, every channel holds what an earlier tile left: readers check the visibility
+    /// buffer first.
     pub normal: [Vec<f32>; 3],
     /// Linear albedo (empty unless `layout.albedo`).
     pub albedo: [Vec<f32>; 3],
