@@ -487,6 +487,11 @@ impl SceneBuilder {
     }
 
     /// Finishes the scene with the given lights.
+    ///
+    /// Normals: none given anywhere gives the faces' own ([`Normals::PerTriangle`]); a
+    /// triangle without them among ones with them gets its face normal at three vertices of
+    /// its own ([`Normals::PerVertex`]); and where every triangle's three vertex normals are
+    /// equal, the scene keeps those, one per triangle ([`Normals::PerTriangle`]).
     pub fn build(mut self, lights: Lights) -> Result<Scene> {
         if self.materials.is_empty() {
             self.materials.push(Material::default());
