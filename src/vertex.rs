@@ -352,7 +352,7 @@ pub fn transform64(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4) -> DVec4 {
 }
 
 /// Transforms every position: `clip = eye_rel_clip * (p - eye)`, batch after batch on the
-/// calling thread (the renderer runs the same [`batches`] on its threads).
+/// calling thread (the renderer runs the same batches on its threads).
 ///
 /// A finite position whose f32 clip coordinates overflow keeps them (non-finite, which tells the
 /// clipper to redo it in f64 with [`transform64`]) and gets its outcode from the f64 result, so
