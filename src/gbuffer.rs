@@ -342,10 +342,7 @@ impl GBuffer {
     #[inline(always)]
     fn put_group<F: F8>(&mut self, i: usize, n: [F; 3], w: F, material: u32, mask: F, bits: u32) {
         let layout = self.layout;
-        let [n0, n1, n2] = &mut self.normal;
-        put8(n0, i, n[0], mask, bits);
-        put8(n1, i, n[1], mask, bits);
-        put8(n2, i, n[2], mask, bits);
+        put8x3(&mut self.normal, i, n, mask, bits);
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
                 for (l, m) in m.iter_mut().enumerate() {
@@ -365,9 +362,8 @@ impl GBuffer {
     fn store8<F: F8>(&mut self, i: usize, s: &Sample, bits: u32) {
         let layout = self.layout;
         let mask = lane_mask::<F>(bits);
-        for k in 0..3 {
-            put8(&mut self.normal[k], i, F::splat(s.normal[k]), mask, bits);
-        }
+        let n = s.normal.to_array().map(F::splat);
+        put8x3(&mut self.normal, i, n, mask, bits);
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
                 for (l, m) in m.iter_mut().enumerate() {
@@ -802,6 +798,31 @@ fn put8<F: F8>(plane: &mut [f32], i: usize, v: F, mask: F, bits: u32) {
     } else {
         mask.blend(v, F::new(*dst)).to_array()
     };
+}
+
+/// [`put8`] into three planes, their spans checked before any store: one at a time, each
+/// store made the compiler reload the next plane's pointer and length, and test `bits` again.
+#[inline(always)]
+fn put8x3<F: F8>(planes: &mut [Vec<f32>; 3], i: usize, v: [F; 3], mask: F, bits: u32) {
+    let [p0, p1, p2] = planes;
+    let (Some(d0), Some(d1), Some(d2)) = (span8(p0, i), span8(p1, i), span8(p2, i)) else {
+        return;
+    };
+    if bits == 0xff {
+        *d0 = v[0].to_array();
+        *d1 = v[1].to_array();
+        *d2 = v[2].to_array();
+    } else {
+        *d0 = mask.blend(v[0], F::new(*d0)).to_array();
+        *d1 = mask.blend(v[1], F::new(*d1)).to_array();
+        *d2 = mask.blend(v[2], F::new(*d2)).to_array();
+    }
+}
+
+/// `plane[i..i + 8]` as an array, if it has them.
+#[inline(always)]
+fn span8(plane: &mut [f32], i: usize) -> Option<&mut [f32; 8]> {
+    plane.get_mut(i..i + 8)?.try_into().ok()
 }
 
 /// The attribute set-ups of the triangles [`GBuffer::fill`] met in this tile, direct-mapped
