@@ -767,7 +767,9 @@ fn eval<F: F8>((c, dx, dy): (F, F, F), fx: F) -> F {
 #[inline(always)]
 pub(crate) fn normalize_or_zero8<F: F8>(v: [F; 3]) -> [F; 3] {
     let rcp = F::splat(1.0) / ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]).sqrt();
-    let ok = rcp.is_finite() & rcp.cmp_gt(F::splat(0.0));
+    // Finite and positive: two ordered compares, false for NaN (`is_finite` tested the
+    // exponent bits apart).
+    let ok = rcp.cmp_gt(F::splat(0.0)) & rcp.cmp_lt(F::splat(f32::INFINITY));
     let zero = F::splat(0.0);
     [
         ok.blend(v[0] * rcp, zero),
@@ -1097,6 +1099,56 @@ mod tests {
                         "pixel ({px}, {py}): {got} vs {want}"
                     );
                 }
+            }
+        }
+    }
+
+    /// [`normalize_or_zero8`] in the lanes `F` of the triples `t`, as bits.
+    #[inline(always)]
+    fn normalized8<F: F8>(t: &[[f32; 3]; 8]) -> [[u32; 8]; 3] {
+        let v = [0, 1, 2].map(|k| F::new(std::array::from_fn(|l| t[l][k])));
+        normalize_or_zero8(v).map(|c| c.to_array().map(f32::to_bits))
+    }
+
+    #[test]
+    fn normalize8_is_glams_normalize_or_zero_to_the_bit() {
+        // Every triple of signed zeros, subnormals, squares that underflow or overflow,
+        // infinities, NaN and plain values: the forward path normalizes with glam, the
+        // deferred one with these lanes, and they must agree.
+        let vals = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            0.3,
+            3e-39,
+            1e-20,
+            1e20,
+            3e38,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let mut triples = Vec::new();
+        for &x in &vals {
+            for &y in &vals {
+                for &z in &vals {
+                    triples.push([x, y, z]);
+                }
+            }
+        }
+        for chunk in triples.chunks_exact(8) {
+            let t: &[[f32; 3]; 8] = chunk.try_into().unwrap();
+            let want: [[u32; 8]; 3] = std::array::from_fn(|k| {
+                std::array::from_fn(|l| Vec3::from(t[l]).normalize_or_zero()[k].to_bits())
+            });
+            assert_eq!(normalized8::<wide::f32x8>(t), want, "{t:?}");
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::has_avx2() {
+                // SAFETY: `has_avx2()` returned true.
+                let got =
+                    unsafe { crate::simd::avx2::run(|| normalized8::<crate::simd::avx2::F>(t)) };
+                assert_eq!(got, want, "AVX2 lanes, {t:?}");
             }
         }
     }
