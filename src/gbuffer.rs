@@ -272,15 +272,24 @@ impl GBuffer {
             ) else {
                 return;
             };
-            // The pixel columns stepped by 8: exact (integers below 2^24), so each `fx` is
-            // `NormalLanes::fx`'s.
+            // Smooth or flat decided once for the run, not per group. The pixel columns
+            // stepped by 8: exact (integers below 2^24), so each `fx` is `NormalLanes::fx`'s.
             let mut px = columns8::<F>(px0);
-            for g in 0..groups {
-                let v = lanes.normal(px - lanes.x_ref);
-                px = px + F::splat(8.0);
+            let mut put = |g: usize, v: [F; 3]| {
                 put8(x, g * 8, v[0], all, 0xff);
                 put8(y, g * 8, v[1], all, 0xff);
                 put8(z, g * 8, v[2], all, 0xff);
+            };
+            if lanes.smooth {
+                for g in 0..groups {
+                    put(g, normalize_or_zero8(lanes.eval(px - lanes.x_ref)));
+                    px = px + F::splat(8.0);
+                }
+            } else {
+                let v = normalize_or_zero8(lanes.face);
+                for g in 0..groups {
+                    put(g, v);
+                }
             }
         } else {
             for g in 0..groups {
@@ -733,13 +742,18 @@ impl<F: F8> NormalLanes<F> {
     /// The unit normals (zero where degenerate) at offsets `fx` on the row.
     #[inline(always)]
     fn normal(&self, fx: F) -> [F; 3] {
-        let v = if self.smooth {
-            let [x, y, z] = self.planes;
-            [eval(x, fx), eval(y, fx), eval(z, fx)]
+        normalize_or_zero8(if self.smooth {
+            self.eval(fx)
         } else {
             self.face
-        };
-        normalize_or_zero8(v)
+        })
+    }
+
+    /// The normal planes at offsets `fx` on the row, before normalization.
+    #[inline(always)]
+    fn eval(&self, fx: F) -> [F; 3] {
+        let [x, y, z] = self.planes;
+        [eval(x, fx), eval(y, fx), eval(z, fx)]
     }
 }
 
