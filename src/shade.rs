@@ -18,7 +18,7 @@ use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
 use crate::target::TileWindow;
-use crate::texture::{encode8, encode8_grey, Encoding};
+use crate::texture::{encode8, encode8_grey, encode8_linear, pixels8, Encoding};
 use glam::{Mat4, Vec3};
 
 /// A tile's linear colour, one plane per channel (SoA, so shading and resolve run 8 pixels at a
@@ -849,18 +849,19 @@ impl<F: F8> OneLight<F> {
             for (gx, &vis) in vis.iter().enumerate() {
                 let vis = F::I::from_wide(vis);
                 let empty = vis.cmp_eq(F::I::splat(NO_TRIANGLE as i32));
+                // Lanes, not pixel arrays, on both sides: arrays merged through the stack.
                 let px = if empty.all() {
-                    [self.bg; 8]
+                    F::I::splat(u32::from_le_bytes(self.bg) as i32)
                 } else {
                     let i = gx * 8;
                     let n = [group8::<F>(nx, i), group8::<F>(ny, i), group8::<F>(nz, i)];
                     if GREY {
-                        encode8_grey(self.red(n), !empty, self.bg)
+                        encode8_grey::<F>(self.red(n), !empty, self.bg)
                     } else {
-                        encode8(Encoding::Linear, self.rgb(n), !empty, self.bg)
+                        encode8_linear::<F>(self.rgb(n), !empty, self.bg)
                     }
                 };
-                put_pixels(row, gx, px);
+                put_pixels(row, gx, pixels8(px));
             }
         }
     }

@@ -101,12 +101,8 @@ pub(crate) fn encode8<F: F8>(
     covered: F::I,
     bg: [u8; 4],
 ) -> [[u8; 4]; 8] {
-    let bg32 = u32::from_le_bytes(bg);
     match enc {
-        Encoding::Linear => {
-            let [r, g, b] = rgb;
-            pack8::<F>([unorm8(r), unorm8(g), unorm8(b)], covered, bg32)
-        }
+        Encoding::Linear => pixels8(encode8_linear::<F>(rgb, covered, bg)),
         enc => {
             let m = covered.to_array();
             let [r, g, b] = [rgb[0].to_array(), rgb[1].to_array(), rgb[2].to_array()];
@@ -121,19 +117,36 @@ pub(crate) fn encode8<F: F8>(
     }
 }
 
-/// [`encode8`] of linear grey pixels: the colour `(v, v, v)` per lane, with `v` encoded once.
+/// [`encode8`] of linear grey pixels: the colour `(v, v, v)` per lane, with `v` encoded once,
+/// as lanes of RGBA8 ([`pixels8`] makes them pixels).
 #[inline(always)]
-pub(crate) fn encode8_grey<F: F8>(v: F, covered: F::I, bg: [u8; 4]) -> [[u8; 4]; 8] {
+pub(crate) fn encode8_grey<F: F8>(v: F, covered: F::I, bg: [u8; 4]) -> F::I {
     let u = unorm8(v);
     pack8::<F>([u; 3], covered, u32::from_le_bytes(bg))
 }
 
-/// Encoded channels as RGBA8 pixels, alpha 255 where `covered`, `bg` elsewhere.
+/// [`encode8`] of linear pixels as lanes of RGBA8 ([`pixels8`] makes them pixels).
 #[inline(always)]
-fn pack8<F: F8>([r, g, b]: [F::I; 3], covered: F::I, bg: u32) -> [[u8; 4]; 8] {
+pub(crate) fn encode8_linear<F: F8>(rgb: [F; 3], covered: F::I, bg: [u8; 4]) -> F::I {
+    let [r, g, b] = rgb;
+    pack8::<F>(
+        [unorm8(r), unorm8(g), unorm8(b)],
+        covered,
+        u32::from_le_bytes(bg),
+    )
+}
+
+/// Encoded channels as lanes of RGBA8, alpha 255 where `covered`, `bg` elsewhere.
+#[inline(always)]
+fn pack8<F: F8>([r, g, b]: [F::I; 3], covered: F::I, bg: u32) -> F::I {
     let packed = r | g.shl::<8>() | b.shl::<16>() | F::I::splat(255 << 24);
-    let out = covered.blend(packed, F::I::splat(bg as i32)).to_array();
-    out.map(|v| (v as u32).to_le_bytes())
+    covered.blend(packed, F::I::splat(bg as i32))
+}
+
+/// Lanes of RGBA8 (red in the low byte) as pixels.
+#[inline(always)]
+pub(crate) fn pixels8<I: I8>(v: I) -> [[u8; 4]; 8] {
+    v.to_array().map(|v| (v as u32).to_le_bytes())
 }
 
 /// How colour textures are looked up (the render option [`crate::RenderOptions::filter`]).
