@@ -371,7 +371,8 @@ impl GBuffer {
     fn store8<F: F8>(&mut self, i: usize, s: &Sample, bits: u32) {
         let layout = self.layout;
         let mask = lane_mask::<F>(bits);
-        let n = s.normal.to_array().map(F::splat);
+        let (x, y, z) = (s.normal.x, s.normal.y, s.normal.z);
+        let n = [F::splat(x), F::splat(y), F::splat(z)];
         put8x3(&mut self.normal, i, n, mask, bits);
         if layout.material {
             if let Some(m) = self.material.get_mut(i..i + 8) {
