@@ -631,9 +631,7 @@ impl Renderer {
         stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
         let t2 = Instant::now();
         self.lights.prepare(scene, camera, &grid, opts.cull_lights);
-        stats.light_tile_pairs = (0..grid.count())
-            .map(|t| self.lights.binned(t) as u64)
-            .sum();
+        stats.light_tile_pairs = self.lights.pairs() as u64;
         let t3 = Instant::now();
         stats.light_time = t3 - t2;
 
@@ -658,14 +656,9 @@ impl Renderer {
         let jobs = grid.count().div_ceil(per_job);
         Team::of(&self.pool).run(jobs.saturating_sub(1), &|member| {
             let mut slot = workers.lock(member);
-            loop {
-                let mut took = false;
-                for tt in queue.take(member, per_job) {
-                    took = true;
+            while let Some(tiles) = queue.take(member, per_job) {
+                for tt in tiles {
                     run_tile(Workers::worker(&mut slot, size), tt, &ctx);
-                }
-                if !took {
-                    break;
                 }
             }
         });

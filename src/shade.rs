@@ -191,6 +191,11 @@ impl FrameLights {
         !self.points.is_empty()
     }
 
+    /// (Tile, point light) pairs binned, over all tiles: the sum of [`FrameLights::binned`].
+    pub fn pairs(&self) -> usize {
+        self.list.len()
+    }
+
     /// Point lights binned to a tile (before its depth test).
     pub fn binned(&self, tile: usize) -> usize {
         (self.start[tile + 1] - self.start[tile]) as usize
@@ -1099,6 +1104,23 @@ mod tests {
                     assert_eq!(px == [10, 20, 30, 40], !covered, "pixel {x},{y}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn binned_pairs_are_the_tiles_lights() {
+        // The frame's pair count (FrameStats::light_tile_pairs) against the tiles' lists,
+        // culled and not, and with no point light at all.
+        let (mut scene, camera) = crate::demo::demo_scene();
+        let grid = crate::binning::TileGrid::new(300, 200, 32);
+        let mut fl = FrameLights::default();
+        for (n, cull) in [(40, true), (40, false), (0, true)] {
+            let b = scene.bounds.unwrap();
+            scene.lights.points = crate::demo::scatter_lights(&b, n, b.radius() * 0.1, 3);
+            fl.prepare(&scene, &camera, &grid, cull);
+            let sum: usize = (0..grid.count()).map(|t| fl.binned(t)).sum();
+            assert_eq!(fl.pairs(), sum, "{n} lights, cull {cull}");
+            assert_eq!(sum == 0, n == 0, "{n} lights, cull {cull}");
         }
     }
 

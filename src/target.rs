@@ -312,7 +312,8 @@ unsafe fn window<'a, T>(base: *mut T, grid: &TileGrid, i: usize) -> TileWindow<'
 pub fn split_target<'a>(t: &'a mut Target<'_>, grid: &TileGrid) -> Result<Vec<TileTarget<'a>>> {
     let mut one = [Share::default()];
     let q = TileQueue::new(t, grid, &mut one)?;
-    Ok(q.take(0, grid.count()).collect())
+    // A lone taker gets its pieces whole: every tile in one take.
+    Ok(q.take(0, grid.count()).into_iter().flatten().collect())
 }
 
 /// A target's per-tile windows, each handed out once, to whichever thread asks next: the tile
@@ -388,20 +389,24 @@ impl<'a, 'q> TileQueue<'a, 'q> {
         })
     }
 
-    /// For taker `taker`, the windows of up to `n` tiles not handed out yet: the next ones of
-    /// its share, or, once that is used up, the last ones of another's; none once every tile
-    /// has been handed out.
-    pub fn take(&self, taker: usize, n: usize) -> impl Iterator<Item = TileTarget<'a>> + '_ {
-        let (first, last) = take_share(self.shares, taker, n).map_or((0, 0), |r| (r.start, r.end));
+    /// For taker `taker`, the windows of up to `n` tiles not handed out yet (at least one): the
+    /// next ones of its share, or, once that is used up, the last ones of another's; `None`
+    /// once every tile has been handed out.
+    pub fn take(
+        &self,
+        taker: usize,
+        n: usize,
+    ) -> Option<impl Iterator<Item = TileTarget<'a>> + '_> {
+        let tiles = take_share(self.shares, taker, n)?;
         let (color, depth, grid) = (self.color.as_ptr(), self.depth, &self.grid);
-        (first..last).map(move |index| TileTarget {
+        Some(tiles.map(move |index| TileTarget {
             index,
             // SAFETY: both buffers hold `width * height` pixels and are borrowed mutably for
             // `'a` through the target; the grid was checked in `new`; `claim` took the indices
-            // `first .. last` out of their share for this call alone.
+            // `tiles` out of their share for this call alone.
             color: unsafe { window(color, grid, index) },
             depth: depth.map(|d| unsafe { window(d.as_ptr(), grid, index) }),
-        })
+        }))
     }
 }
 
@@ -578,19 +583,16 @@ mod tests {
             std::thread::scope(|s| {
                 for k in 0..takers + 2 {
                     let (q, taken) = (&q, &taken);
-                    s.spawn(move || loop {
-                        let mut got = 0;
-                        for mut tt in q.take(k % takers, n) {
-                            got += 1;
-                            for y in 0..tt.color.height() {
-                                for p in tt.color.row(y) {
-                                    p[0] += 1;
+                    s.spawn(move || {
+                        while let Some(tiles) = q.take(k % takers, n) {
+                            for mut tt in tiles {
+                                for y in 0..tt.color.height() {
+                                    for p in tt.color.row(y) {
+                                        p[0] += 1;
+                                    }
                                 }
+                                taken.lock().unwrap().push(tt.index);
                             }
-                            taken.lock().unwrap().push(tt.index);
-                        }
-                        if got == 0 {
-                            break;
                         }
                     });
                 }
