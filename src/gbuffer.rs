@@ -810,11 +810,11 @@ fn put8<F: F8>(plane: &mut [f32], i: usize, v: F, mask: F, bits: u32) {
     else {
         return;
     };
-    *dst = if bits == 0xff {
-        v.to_array()
+    if bits == 0xff {
+        *dst = v.to_array();
     } else {
-        mask.blend(v, F::new(*dst)).to_array()
-    };
+        mask.blend_into(v, dst);
+    }
 }
 
 /// [`put8`] into three planes, their spans checked before any store: one at a time, each
@@ -830,9 +830,9 @@ fn put8x3<F: F8>(planes: &mut [Vec<f32>; 3], i: usize, v: [F; 3], mask: F, bits:
         *d1 = v[1].to_array();
         *d2 = v[2].to_array();
     } else {
-        *d0 = mask.blend(v[0], F::new(*d0)).to_array();
-        *d1 = mask.blend(v[1], F::new(*d1)).to_array();
-        *d2 = mask.blend(v[2], F::new(*d2)).to_array();
+        mask.blend_into(v[0], d0);
+        mask.blend_into(v[1], d1);
+        mask.blend_into(v[2], d2);
     }
 }
 

@@ -1160,7 +1160,7 @@ unsafe fn front_end_avx512(
     v: &Vertices,
     fp: &FrontParams<'_>,
 ) {
-    front_end_impl::<crate::simd::avx2::F>(chunk, scene, range, v, fp)
+    front_end_impl::<crate::simd::avx2::F512>(chunk, scene, range, v, fp)
 }
 
 /// The front end over `range`, in the lanes `F`: eight triangles at a time, classified together
@@ -1415,7 +1415,7 @@ unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
 unsafe fn run_tile_avx512(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
-    run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
+    run_tile_v::<crate::simd::avx2::F512>(wk, tt, c)
 }
 
 /// [`run_tile`] in the lanes `F`.
@@ -1457,11 +1457,11 @@ fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_
         accumulate(&mut wk.accum, &wk.color, &rect, size, bg);
         let depth: &[f32] = bytemuck::cast_slice(&wk.raster.depth);
         for ((s, n), &d) in wk.depth_sum.iter_mut().zip(&mut wk.depth_n).zip(depth) {
-            // The clear value never passes LESS, so any other value was drawn.
-            if d != c.far {
-                *s += d;
-                *n += 1.0;
-            }
+            // The clear value never passes LESS, so any other value was drawn. Added as 0 or
+            // 1 with no branch: a conditional store becomes `vmaskmovps` (see `simd::avx2`).
+            let drawn = d != c.far;
+            *s += if drawn { d } else { 0.0 };
+            *n += f32::from(u8::from(drawn));
         }
     }
     average(&mut wk.color, &wk.accum, &rect, size, c.shifts.len() as u32);

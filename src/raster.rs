@@ -527,7 +527,7 @@ impl<F: F8> DepthWrite<'_, F> {
         if pass.none() {
             return None;
         }
-        store_passed(d, v, old, z, id_v, pass);
+        store_passed(d, v, z, id_v, pass);
         Some(pass)
     }
 
@@ -567,21 +567,14 @@ impl<F: F8> DepthWrite<'_, F> {
 fn store_blind<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], id_v: F::I, cov: F::I, z: F) {
     let old = F::new(*d);
     let pass = z.cmp_lt(old).to_bits() & cov;
-    store_passed(d, v, old, z, id_v, pass);
+    store_passed(d, v, z, id_v, pass);
 }
 
-/// Depth `z` and id `id_v` into the lanes `pass` of `d` (which held `old`) and `v`.
+/// Depth `z` and id `id_v` into the lanes `pass` of `d` and `v`.
 #[inline(always)]
-fn store_passed<F: F8>(
-    d: &mut [f32; LANES],
-    v: &mut [i32; LANES],
-    old: F,
-    z: F,
-    id_v: F::I,
-    pass: F::I,
-) {
-    *d = pass.to_bits().blend(z, old).to_array();
-    *v = pass.blend(id_v, F::I::new(*v)).to_array();
+fn store_passed<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], z: F, id_v: F::I, pass: F::I) {
+    pass.to_bits().blend_into(z, d);
+    pass.blend_into(id_v, v);
 }
 
 impl<F: F8> Rows<F> for DepthWrite<'_, F> {

@@ -60,6 +60,11 @@ pub(crate) trait F8:
     fn is_finite(self) -> Self;
     /// Per lane `t` where the mask `self` is set, else `f`.
     fn blend(self, t: Self, f: Self) -> Self;
+    /// `dst` gets `t` in the lanes where the mask `self` is set and keeps the others.
+    #[inline(always)]
+    fn blend_into(self, t: Self, dst: &mut [f32; 8]) {
+        *dst = self.blend(t, Self::new(*dst)).to_array();
+    }
     /// The bits as integer lanes.
     fn to_bits(self) -> Self::I;
 }
@@ -102,6 +107,11 @@ pub(crate) trait I8:
     fn cmp_eq(self, rhs: Self) -> Self;
     /// Per lane `t` where the mask `self` is set, else `f`.
     fn blend(self, t: Self, f: Self) -> Self;
+    /// `dst` gets `t` in the lanes where the mask `self` is set and keeps the others.
+    #[inline(always)]
+    fn blend_into(self, t: Self, dst: &mut [i32; 8]) {
+        *dst = self.blend(t, Self::new(*dst)).to_array();
+    }
     /// The lanes' sign bits, lane 0 in bit 0.
     fn move_mask(self) -> u32;
     /// The bits as float lanes.
@@ -377,14 +387,18 @@ pub(crate) mod avx2 {
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
-    /// Eight `f32` in one AVX register.
+    /// Eight `f32` in one AVX register. `MASKED` says that the tier has mask registers
+    /// (AVX-512), where a blend stored over its own source may become one masked store
+    /// ([`F8::blend_into`]).
     #[derive(Clone, Copy)]
     #[repr(transparent)]
-    pub(crate) struct F(__m256);
-    /// Eight `i32` in one AVX register.
+    pub(crate) struct F<const MASKED: bool = false>(__m256);
+    /// Eight `i32` in one AVX register; `MASKED` as for [`F`].
     #[derive(Clone, Copy)]
     #[repr(transparent)]
-    pub(crate) struct I(__m256i);
+    pub(crate) struct I<const MASKED: bool = false>(__m256i);
+    /// The AVX-512 tier's lanes: the same operations, with its masked stores.
+    pub(crate) type F512 = F<true>;
 
     // SAFETY (every `unsafe` block in this module): the intrinsics need AVX/AVX2, which the CPU
     // has: values of `F` and `I` are only made inside the AVX2 entry points, which run after
@@ -398,10 +412,10 @@ pub(crate) mod avx2 {
 
     macro_rules! binop {
         ($t:ident, $tr:ident, $m:ident, $f:ident) => {
-            impl $tr for $t {
-                type Output = $t;
+            impl<const K: bool> $tr for $t<K> {
+                type Output = $t<K>;
                 #[inline(always)]
-                fn $m(self, rhs: $t) -> $t {
+                fn $m(self, rhs: $t<K>) -> $t<K> {
                     $t(avx!($f(self.0, rhs.0)))
                 }
             }
@@ -419,30 +433,30 @@ pub(crate) mod avx2 {
     binop!(I, BitAnd, bitand, _mm256_and_si256);
     binop!(I, BitOr, bitor, _mm256_or_si256);
 
-    impl Not for I {
-        type Output = I;
+    impl<const K: bool> Not for I<K> {
+        type Output = Self;
         #[inline(always)]
-        fn not(self) -> I {
-            I(avx!(_mm256_xor_si256(self.0, _mm256_set1_epi32(-1))))
+        fn not(self) -> Self {
+            Self(avx!(_mm256_xor_si256(self.0, _mm256_set1_epi32(-1))))
         }
     }
 
-    impl F {
+    impl<const K: bool> F<K> {
         #[inline(always)]
-        fn is_nan(self) -> F {
-            F(avx!(_mm256_cmp_ps::<_CMP_UNORD_Q>(self.0, self.0)))
+        fn is_nan(self) -> Self {
+            Self(avx!(_mm256_cmp_ps::<_CMP_UNORD_Q>(self.0, self.0)))
         }
     }
 
-    impl F8 for F {
-        type I = I;
+    impl<const K: bool> F8 for F<K> {
+        type I = I<K>;
         #[inline(always)]
-        fn splat(v: f32) -> F {
-            F(avx!(_mm256_set1_ps(v)))
+        fn splat(v: f32) -> Self {
+            Self(avx!(_mm256_set1_ps(v)))
         }
         #[inline(always)]
-        fn new(v: [f32; 8]) -> F {
-            F(avx!(_mm256_loadu_ps(v.as_ptr())))
+        fn new(v: [f32; 8]) -> Self {
+            Self(avx!(_mm256_loadu_ps(v.as_ptr())))
         }
         #[inline(always)]
         fn to_array(self) -> [f32; 8] {
@@ -453,91 +467,99 @@ pub(crate) mod avx2 {
         // `maxps`/`minps` return `rhs` when either lane is NaN; `wide` then takes `self` where
         // `rhs` is NaN. The same two steps here.
         #[inline(always)]
-        fn max(self, rhs: F) -> F {
+        fn max(self, rhs: Self) -> Self {
             rhs.is_nan()
-                .blend(self, F(avx!(_mm256_max_ps(self.0, rhs.0))))
+                .blend(self, Self(avx!(_mm256_max_ps(self.0, rhs.0))))
         }
         #[inline(always)]
-        fn min(self, rhs: F) -> F {
+        fn min(self, rhs: Self) -> Self {
             rhs.is_nan()
-                .blend(self, F(avx!(_mm256_min_ps(self.0, rhs.0))))
+                .blend(self, Self(avx!(_mm256_min_ps(self.0, rhs.0))))
         }
         // With `lo` and `hi` not NaN, `max`'s and `min`'s blends keep what the instructions
         // return.
         #[inline(always)]
-        fn clamp_num(self, lo: F, hi: F) -> F {
-            F(avx!(_mm256_min_ps(_mm256_max_ps(self.0, lo.0), hi.0)))
+        fn clamp_num(self, lo: Self, hi: Self) -> Self {
+            Self(avx!(_mm256_min_ps(_mm256_max_ps(self.0, lo.0), hi.0)))
         }
         #[inline(always)]
-        fn sqrt(self) -> F {
-            F(avx!(_mm256_sqrt_ps(self.0)))
+        fn sqrt(self) -> Self {
+            Self(avx!(_mm256_sqrt_ps(self.0)))
         }
         // `wide`'s SSE2 rounding: convert to i32 (nearest even) and back, keeping lanes the
         // conversion cannot hold (it returns 0x8000_0000 for them). Unlike `roundps` this
         // turns -0.4 into +0.0, so it is copied, not replaced.
         #[inline(always)]
-        fn round(self) -> F {
+        fn round(self) -> Self {
             let mi = avx!(_mm256_cvtps_epi32(self.0));
-            let f = F(avx!(_mm256_cvtepi32_ps(mi)));
-            let out_of_range = I(mi).cmp_eq(I::splat(i32::MIN)).to_bits();
+            let f = Self(avx!(_mm256_cvtepi32_ps(mi)));
+            let out_of_range = I::<K>(mi).cmp_eq(I::splat(i32::MIN)).to_bits();
             out_of_range.blend(self, f)
         }
         #[inline(always)]
-        fn trunc_int(self) -> I {
-            let non_nan = self & F(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0)));
-            let flip = F(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(
+        fn trunc_int(self) -> I<K> {
+            let non_nan = self & Self(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0)));
+            let flip = Self(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(
                 self.0,
                 _mm256_set1_ps(2147483648.0)
             )));
-            let t = I(avx!(_mm256_cvttps_epi32(non_nan.0)));
-            I(avx!(_mm256_xor_si256(flip.to_bits().0, t.0)))
+            let t = I::<K>(avx!(_mm256_cvttps_epi32(non_nan.0)));
+            I::<K>(avx!(_mm256_xor_si256(flip.to_bits().0, t.0)))
         }
         #[inline(always)]
-        fn trunc_int_in_range(self) -> I {
-            I(avx!(_mm256_cvttps_epi32(self.0)))
+        fn trunc_int_in_range(self) -> I<K> {
+            I::<K>(avx!(_mm256_cvttps_epi32(self.0)))
         }
         #[inline(always)]
-        fn from_i32(v: I) -> F {
-            F(avx!(_mm256_cvtepi32_ps(v.0)))
+        fn from_i32(v: I<K>) -> Self {
+            Self(avx!(_mm256_cvtepi32_ps(v.0)))
         }
         #[inline(always)]
-        fn cmp_lt(self, rhs: F) -> F {
-            F(avx!(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, rhs.0)))
+        fn cmp_lt(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, rhs.0)))
         }
         #[inline(always)]
-        fn cmp_gt(self, rhs: F) -> F {
-            F(avx!(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, rhs.0)))
+        fn cmp_gt(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, rhs.0)))
         }
         #[inline(always)]
-        fn is_finite(self) -> F {
+        fn is_finite(self) -> Self {
             // Exponent bits not all set, as `wide` tests them.
             let exp = I::splat(0xFF00_0000u32 as i32);
             let shifted = self.to_bits().shl::<1>();
             (!(shifted & exp).cmp_eq(exp)).to_bits()
         }
         #[inline(always)]
-        fn blend(self, t: F, f: F) -> F {
-            F(avx!(_mm256_blendv_ps(f.0, t.0, self.0)))
+        fn blend(self, t: Self, f: Self) -> Self {
+            Self(avx!(_mm256_blendv_ps(f.0, t.0, self.0)))
         }
         #[inline(always)]
-        fn to_bits(self) -> I {
-            I(avx!(_mm256_castps_si256(self.0)))
+        fn blend_into(self, t: Self, dst: &mut [f32; 8]) {
+            let mut v = self.blend(t, F8::new(*dst));
+            if !K {
+                v.0 = avx!(opaque_ps(v.0));
+            }
+            *dst = v.to_array();
+        }
+        #[inline(always)]
+        fn to_bits(self) -> I<K> {
+            I::<K>(avx!(_mm256_castps_si256(self.0)))
         }
     }
 
-    impl I8 for I {
-        type F = F;
+    impl<const K: bool> I8 for I<K> {
+        type F = F<K>;
         #[inline(always)]
-        fn splat(v: i32) -> I {
-            I(avx!(_mm256_set1_epi32(v)))
+        fn splat(v: i32) -> Self {
+            Self(avx!(_mm256_set1_epi32(v)))
         }
         #[inline(always)]
-        fn new(v: [i32; 8]) -> I {
-            I(avx!(_mm256_loadu_si256(v.as_ptr().cast())))
+        fn new(v: [i32; 8]) -> Self {
+            Self(avx!(_mm256_loadu_si256(v.as_ptr().cast())))
         }
         #[inline(always)]
-        fn from_wide(v: wide::i32x8) -> I {
-            I(avx!(_mm256_loadu_si256(v.as_array_ref().as_ptr().cast())))
+        fn from_wide(v: wide::i32x8) -> Self {
+            Self(avx!(_mm256_loadu_si256(v.as_array_ref().as_ptr().cast())))
         }
         #[inline(always)]
         fn to_array(self) -> [i32; 8] {
@@ -546,11 +568,11 @@ pub(crate) mod avx2 {
             out
         }
         #[inline(always)]
-        fn shl<const N: i32>(self) -> I {
-            I(avx!(_mm256_slli_epi32::<N>(self.0)))
+        fn shl<const N: i32>(self) -> Self {
+            Self(avx!(_mm256_slli_epi32::<N>(self.0)))
         }
         #[inline(always)]
-        fn transpose(rows: &[[i32; 4]; 8]) -> [I; 4] {
+        fn transpose(rows: &[[i32; 4]; 8]) -> [Self; 4] {
             let row = |l: usize| avx!(_mm_loadu_si128(rows[l].as_ptr().cast()));
             // Rows l and l + 4 in the two halves of one register, then a 4 × 4 transpose in
             // each half.
@@ -563,48 +585,83 @@ pub(crate) mod avx2 {
             let t2 = avx!(_mm256_unpacklo_epi32(r2, r3));
             let t3 = avx!(_mm256_unpackhi_epi32(r2, r3));
             [
-                I(avx!(_mm256_unpacklo_epi64(t0, t2))),
-                I(avx!(_mm256_unpackhi_epi64(t0, t2))),
-                I(avx!(_mm256_unpacklo_epi64(t1, t3))),
-                I(avx!(_mm256_unpackhi_epi64(t1, t3))),
+                Self(avx!(_mm256_unpacklo_epi64(t0, t2))),
+                Self(avx!(_mm256_unpackhi_epi64(t0, t2))),
+                Self(avx!(_mm256_unpacklo_epi64(t1, t3))),
+                Self(avx!(_mm256_unpackhi_epi64(t1, t3))),
             ]
         }
         #[inline(always)]
-        fn shr(self, n: u32) -> I {
-            I(avx!(_mm256_sra_epi32(self.0, _mm_cvtsi32_si128(n as i32))))
+        fn shr(self, n: u32) -> Self {
+            Self(avx!(_mm256_sra_epi32(self.0, _mm_cvtsi32_si128(n as i32))))
         }
         #[inline(always)]
-        fn min(self, rhs: I) -> I {
-            I(avx!(_mm256_min_epi32(self.0, rhs.0)))
+        fn min(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_min_epi32(self.0, rhs.0)))
         }
         #[inline(always)]
-        fn max(self, rhs: I) -> I {
-            I(avx!(_mm256_max_epi32(self.0, rhs.0)))
+        fn max(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_max_epi32(self.0, rhs.0)))
         }
         #[inline(always)]
-        fn cmp_gt(self, rhs: I) -> I {
-            I(avx!(_mm256_cmpgt_epi32(self.0, rhs.0)))
+        fn cmp_gt(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_cmpgt_epi32(self.0, rhs.0)))
         }
         #[inline(always)]
-        fn cmp_lt(self, rhs: I) -> I {
-            I(avx!(_mm256_cmpgt_epi32(rhs.0, self.0)))
+        fn cmp_lt(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_cmpgt_epi32(rhs.0, self.0)))
         }
         #[inline(always)]
-        fn cmp_eq(self, rhs: I) -> I {
-            I(avx!(_mm256_cmpeq_epi32(self.0, rhs.0)))
+        fn cmp_eq(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_cmpeq_epi32(self.0, rhs.0)))
         }
         #[inline(always)]
-        fn blend(self, t: I, f: I) -> I {
-            I(avx!(_mm256_blendv_epi8(f.0, t.0, self.0)))
+        fn blend(self, t: Self, f: Self) -> Self {
+            Self(avx!(_mm256_blendv_epi8(f.0, t.0, self.0)))
+        }
+        #[inline(always)]
+        fn blend_into(self, t: Self, dst: &mut [i32; 8]) {
+            let mut v = self.blend(t, I8::new(*dst));
+            if !K {
+                v.0 = avx!(opaque_si(v.0));
+            }
+            *dst = v.to_array();
         }
         #[inline(always)]
         fn move_mask(self) -> u32 {
             avx!(_mm256_movemask_ps(_mm256_castsi256_ps(self.0))) as u32
         }
         #[inline(always)]
-        fn to_bits(self) -> F {
-            F(avx!(_mm256_castsi256_ps(self.0)))
+        fn to_bits(self) -> F<K> {
+            F::<K>(avx!(_mm256_castsi256_ps(self.0)))
         }
+    }
+
+    // The AVX2 tier's `blend_into`: LLVM turns a blend stored over the memory it loaded into
+    // `vmaskmovps`, which AMD's cores before Zen 4 run as microcode: a 12-triangle scene's
+    // frame took 1.9 ms on Zen 3, 40% of it on the instruction after that store. An empty
+    // `asm!` between the blend and the store hides the pattern and keeps a blend and a plain
+    // store (about as fast as the masked store on Intel). The AVX-512 tier keeps its masked
+    // stores, which use the mask registers on every CPU that has them.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    fn opaque_ps(mut v: __m256) -> __m256 {
+        // SAFETY: the assembly is empty: it neither reads nor writes memory or flags, and
+        // hands `v` back unchanged in the same register.
+        unsafe {
+            std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack, preserves_flags))
+        };
+        v
+    }
+    /// [`opaque_ps`] for integer lanes.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    fn opaque_si(mut v: __m256i) -> __m256i {
+        // SAFETY: as in `opaque_ps`.
+        unsafe {
+            std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack, preserves_flags))
+        };
+        v
     }
 
     /// Runs `f` with AVX2 enabled for everything inlined into it (the tests' entry point).
@@ -659,8 +716,17 @@ mod tests {
         out
     }
 
+    /// The lanes' bits, every NaN as one pattern: which NaN an operation with two returns
+    /// (`NaN + -NaN`) is not specified, and depends on which operand the compiler put first
+    /// (it may swap them, `addps` being commutative for it).
     fn bits(v: [f32; 8]) -> [u32; 8] {
-        v.map(f32::to_bits)
+        v.map(|l| {
+            if l.is_nan() {
+                f32::NAN.to_bits()
+            } else {
+                l.to_bits()
+            }
+        })
     }
 
     /// Every operation of a type pair, as bit patterns, for inputs `a` and `b`.
@@ -698,6 +764,16 @@ mod tests {
             i(xi.shr(0) + xi.shr(5) + xi.shr(31)),
             i(xi.min(y.to_bits())),
             i(xi.max(y.to_bits())),
+            {
+                let mut d = b;
+                x.cmp_lt(y).blend_into(x, &mut d);
+                bits(d)
+            },
+            {
+                let mut d = b.map(|v| v.to_bits() as i32);
+                xi.cmp_gt(y.to_bits()).blend_into(xi, &mut d);
+                d.map(|l| l as u32)
+            },
         ]
         .into_iter()
         .chain(
@@ -733,6 +809,10 @@ mod tests {
                 // SAFETY: `has_avx2()` returned true above.
                 let got = unsafe { avx2::run(|| ops::<avx2::F>(*a, *b)) };
                 assert_eq!(got, want, "inputs {a:?} and {b:?}");
+                // SAFETY: as above; the AVX-512 tier's type runs on AVX2 (only how the
+                // compiler may store differs).
+                let got = unsafe { avx2::run(|| ops::<avx2::F512>(*a, *b)) };
+                assert_eq!(got, want, "AVX-512 tier's type, inputs {a:?} and {b:?}");
             }
         }
     }

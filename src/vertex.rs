@@ -429,7 +429,7 @@ unsafe fn transform_batch_avx2(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp:
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
 unsafe fn transform_batch_avx512(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
-    transform_batch_v::<crate::simd::avx2::F>(b, eye, eye_rel_clip, vp)
+    transform_batch_v::<crate::simd::avx2::F512>(b, eye, eye_rel_clip, vp)
 }
 
 #[inline(always)]
