@@ -189,6 +189,7 @@ pub struct ChunkBins {
 /// `slack` pixels grow the box the edge test looks at (the tile clipped to the triangle's): 1
 /// when samples lie off pixel centres (multisampling; offsets below one pixel stay inside the
 /// grown box, and an edge function's maximum over it is at a corner), else 0.
+#[inline(never)]
 fn bin_tiles(
     pairs: &mut Vec<(u32, TriRef)>,
     bbox: [i32; 4],
@@ -295,6 +296,7 @@ impl ChunkBins {
 
     /// Bins source triangle `src` by reference. `t` (its raster set-up) is needed only when its
     /// box spans several tiles; `slack` as in [`ChunkBins::push`].
+    #[inline(always)]
     pub fn push_source(
         &mut self,
         src: u32,
@@ -303,6 +305,14 @@ impl ChunkBins {
         grid: &TileGrid,
         slack: i32,
     ) {
+        // Most triangles of a dense mesh lie in one tile: that entry is pushed here, inlined
+        // into the front end's loop, not through a call.
+        let (tx0, ty0) = (grid.tile_of(bbox[0]), grid.tile_of(bbox[1]));
+        if tx0 == grid.tile_of(bbox[2]) && ty0 == grid.tile_of(bbox[3]) {
+            self.pairs
+                .push(((ty0 * grid.tiles_x as i32 + tx0) as u32, src));
+            return;
+        }
         bin_tiles(&mut self.pairs, bbox, t, grid, src, slack);
     }
 
