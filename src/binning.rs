@@ -44,6 +44,15 @@ pub struct TileRect {
 }
 
 impl TileGrid {
+    /// The index of the one tile that pixel box `bbox` (`[x0, y0, x1, y1]`, inclusive, on the
+    /// target) lies in, or `None` if it spans several.
+    #[inline(always)]
+    pub fn single_tile(&self, bbox: [i32; 4]) -> Option<u32> {
+        let (tx, ty) = (self.tile_of(bbox[0]), self.tile_of(bbox[1]));
+        (tx == self.tile_of(bbox[2]) && ty == self.tile_of(bbox[3]))
+            .then_some((ty * self.tiles_x as i32 + tx) as u32)
+    }
+
     /// The tile column (or row) of pixel column (or row) `p >= 0`. A shift for power-of-two
     /// tiles (the default 64), which are most: an integer division per box corner was a
     /// visible share of binning on million-triangle meshes.
@@ -189,6 +198,8 @@ pub struct ChunkBins {
 /// `slack` pixels grow the box the edge test looks at (the tile clipped to the triangle's): 1
 /// when samples lie off pixel centres (multisampling; offsets below one pixel stay inside the
 /// grown box, and an edge function's maximum over it is at a corner), else 0.
+// Out of line: inlined whole into the front end it had not paid (an earlier stop's
+// measurement); the one-tile case alone is, in `ChunkBins::push_source`.
 #[inline(never)]
 fn bin_tiles(
     pairs: &mut Vec<(u32, TriRef)>,
@@ -198,14 +209,14 @@ fn bin_tiles(
     r: TriRef,
     slack: i32,
 ) -> bool {
+    if let Some(tile) = grid.single_tile(bbox) {
+        pairs.push((tile, r));
+        return true;
+    }
     let ts = grid.tile as i32;
     let (tx0, ty0) = (grid.tile_of(bbox[0]), grid.tile_of(bbox[1]));
     let (tx1, ty1) = (grid.tile_of(bbox[2]), grid.tile_of(bbox[3]));
     let before = pairs.len();
-    if tx0 == tx1 && ty0 == ty1 {
-        pairs.push(((ty0 * grid.tiles_x as i32 + tx0) as u32, r));
-        return true;
-    }
     for ty in ty0..=ty1 {
         for tx in tx0..=tx1 {
             let misses = t.is_some_and(|t| {
@@ -307,10 +318,8 @@ impl ChunkBins {
     ) {
         // Most triangles of a dense mesh lie in one tile: that entry is pushed here, inlined
         // into the front end's loop, not through a call.
-        let (tx0, ty0) = (grid.tile_of(bbox[0]), grid.tile_of(bbox[1]));
-        if tx0 == grid.tile_of(bbox[2]) && ty0 == grid.tile_of(bbox[3]) {
-            self.pairs
-                .push(((ty0 * grid.tiles_x as i32 + tx0) as u32, src));
+        if let Some(tile) = grid.single_tile(bbox) {
+            self.pairs.push((tile, src));
             return;
         }
         bin_tiles(&mut self.pairs, bbox, t, grid, src, slack);

@@ -1294,9 +1294,11 @@ fn bin_by_ref(
     setup: impl FnOnce() -> TriSetup,
 ) {
     let grid = &fp.grid;
-    let one_tile = grid.tile_of(bbox[0]) == grid.tile_of(bbox[2])
-        && grid.tile_of(bbox[1]) == grid.tile_of(bbox[3]);
-    let t = if one_tile { None } else { Some(setup()) };
+    let t = if grid.single_tile(bbox).is_some() {
+        None
+    } else {
+        Some(setup())
+    };
     chunk.push_source(src as u32, bbox, t.as_ref(), grid, slack);
     if fp.colors.is_some() {
         chunk.pending.push(src as u32);

@@ -412,10 +412,10 @@ pub(crate) mod avx2 {
 
     macro_rules! binop {
         ($t:ident, $tr:ident, $m:ident, $f:ident) => {
-            impl<const K: bool> $tr for $t<K> {
-                type Output = $t<K>;
+            impl<const MASKED: bool> $tr for $t<MASKED> {
+                type Output = $t<MASKED>;
                 #[inline(always)]
-                fn $m(self, rhs: $t<K>) -> $t<K> {
+                fn $m(self, rhs: $t<MASKED>) -> $t<MASKED> {
                     $t(avx!($f(self.0, rhs.0)))
                 }
             }
@@ -433,7 +433,7 @@ pub(crate) mod avx2 {
     binop!(I, BitAnd, bitand, _mm256_and_si256);
     binop!(I, BitOr, bitor, _mm256_or_si256);
 
-    impl<const K: bool> Not for I<K> {
+    impl<const MASKED: bool> Not for I<MASKED> {
         type Output = Self;
         #[inline(always)]
         fn not(self) -> Self {
@@ -441,15 +441,15 @@ pub(crate) mod avx2 {
         }
     }
 
-    impl<const K: bool> F<K> {
+    impl<const MASKED: bool> F<MASKED> {
         #[inline(always)]
         fn is_nan(self) -> Self {
             Self(avx!(_mm256_cmp_ps::<_CMP_UNORD_Q>(self.0, self.0)))
         }
     }
 
-    impl<const K: bool> F8 for F<K> {
-        type I = I<K>;
+    impl<const MASKED: bool> F8 for F<MASKED> {
+        type I = I<MASKED>;
         #[inline(always)]
         fn splat(v: f32) -> Self {
             Self(avx!(_mm256_set1_ps(v)))
@@ -493,25 +493,25 @@ pub(crate) mod avx2 {
         fn round(self) -> Self {
             let mi = avx!(_mm256_cvtps_epi32(self.0));
             let f = Self(avx!(_mm256_cvtepi32_ps(mi)));
-            let out_of_range = I::<K>(mi).cmp_eq(I::splat(i32::MIN)).to_bits();
+            let out_of_range = I::<MASKED>(mi).cmp_eq(I::splat(i32::MIN)).to_bits();
             out_of_range.blend(self, f)
         }
         #[inline(always)]
-        fn trunc_int(self) -> I<K> {
+        fn trunc_int(self) -> I<MASKED> {
             let non_nan = self & Self(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0)));
             let flip = Self(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(
                 self.0,
                 _mm256_set1_ps(2147483648.0)
             )));
-            let t = I::<K>(avx!(_mm256_cvttps_epi32(non_nan.0)));
-            I::<K>(avx!(_mm256_xor_si256(flip.to_bits().0, t.0)))
+            let t = I::<MASKED>(avx!(_mm256_cvttps_epi32(non_nan.0)));
+            I::<MASKED>(avx!(_mm256_xor_si256(flip.to_bits().0, t.0)))
         }
         #[inline(always)]
-        fn trunc_int_in_range(self) -> I<K> {
-            I::<K>(avx!(_mm256_cvttps_epi32(self.0)))
+        fn trunc_int_in_range(self) -> I<MASKED> {
+            I::<MASKED>(avx!(_mm256_cvttps_epi32(self.0)))
         }
         #[inline(always)]
-        fn from_i32(v: I<K>) -> Self {
+        fn from_i32(v: I<MASKED>) -> Self {
             Self(avx!(_mm256_cvtepi32_ps(v.0)))
         }
         #[inline(always)]
@@ -536,19 +536,19 @@ pub(crate) mod avx2 {
         #[inline(always)]
         fn blend_into(self, t: Self, dst: &mut [f32; 8]) {
             let mut v = self.blend(t, F8::new(*dst));
-            if !K {
+            if !MASKED {
                 v.0 = avx!(opaque_ps(v.0));
             }
             *dst = v.to_array();
         }
         #[inline(always)]
-        fn to_bits(self) -> I<K> {
-            I::<K>(avx!(_mm256_castps_si256(self.0)))
+        fn to_bits(self) -> I<MASKED> {
+            I::<MASKED>(avx!(_mm256_castps_si256(self.0)))
         }
     }
 
-    impl<const K: bool> I8 for I<K> {
-        type F = F<K>;
+    impl<const MASKED: bool> I8 for I<MASKED> {
+        type F = F<MASKED>;
         #[inline(always)]
         fn splat(v: i32) -> Self {
             Self(avx!(_mm256_set1_epi32(v)))
@@ -622,8 +622,8 @@ pub(crate) mod avx2 {
         #[inline(always)]
         fn blend_into(self, t: Self, dst: &mut [i32; 8]) {
             let mut v = self.blend(t, I8::new(*dst));
-            if !K {
-                v.0 = avx!(opaque_si(v.0));
+            if !MASKED {
+                v.0 = avx!(_mm256_castps_si256(opaque_ps(_mm256_castsi256_ps(v.0))));
             }
             *dst = v.to_array();
         }
@@ -632,8 +632,8 @@ pub(crate) mod avx2 {
             avx!(_mm256_movemask_ps(_mm256_castsi256_ps(self.0))) as u32
         }
         #[inline(always)]
-        fn to_bits(self) -> F<K> {
-            F::<K>(avx!(_mm256_castsi256_ps(self.0)))
+        fn to_bits(self) -> F<MASKED> {
+            F::<MASKED>(avx!(_mm256_castsi256_ps(self.0)))
         }
     }
 
@@ -648,16 +648,6 @@ pub(crate) mod avx2 {
     fn opaque_ps(mut v: __m256) -> __m256 {
         // SAFETY: the assembly is empty: it neither reads nor writes memory or flags, and
         // hands `v` back unchanged in the same register.
-        unsafe {
-            std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack, preserves_flags))
-        };
-        v
-    }
-    /// [`opaque_ps`] for integer lanes.
-    #[target_feature(enable = "avx")]
-    #[inline]
-    fn opaque_si(mut v: __m256i) -> __m256i {
-        // SAFETY: as in `opaque_ps`.
         unsafe {
             std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack, preserves_flags))
         };
