@@ -305,16 +305,16 @@ impl ChunkBins {
         }
     }
 
-    /// Bins source triangle `src` by reference. `t` (its raster set-up) is needed only when its
-    /// box spans several tiles; `slack` as in [`ChunkBins::push`].
+    /// Bins source triangle `src` by reference. Its raster set-up (`setup`) is made only when
+    /// its box spans several tiles; `slack` as in [`ChunkBins::push`].
     #[inline(always)]
     pub fn push_source(
         &mut self,
         src: u32,
         bbox: [i32; 4],
-        t: Option<&TriSetup>,
         grid: &TileGrid,
         slack: i32,
+        setup: impl FnOnce() -> TriSetup,
     ) {
         // Most triangles of a dense mesh lie in one tile: that entry is pushed here, inlined
         // into the front end's loop, not through a call.
@@ -322,7 +322,8 @@ impl ChunkBins {
             self.pairs.push((tile, src));
             return;
         }
-        bin_tiles(&mut self.pairs, bbox, t, grid, src, slack);
+        let t = setup();
+        bin_tiles(&mut self.pairs, bbox, Some(&t), grid, src, slack);
     }
 
     /// Sorts the collected pairs into per-tile lists (stable, so submission order holds).

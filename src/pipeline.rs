@@ -1293,13 +1293,7 @@ fn bin_by_ref(
     bbox: [i32; 4],
     setup: impl FnOnce() -> TriSetup,
 ) {
-    let grid = &fp.grid;
-    let t = if grid.single_tile(bbox).is_some() {
-        None
-    } else {
-        Some(setup())
-    };
-    chunk.push_source(src as u32, bbox, t.as_ref(), grid, slack);
+    chunk.push_source(src as u32, bbox, &fp.grid, slack, setup);
     if fp.colors.is_some() {
         chunk.pending.push(src as u32);
     }
