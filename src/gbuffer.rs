@@ -426,6 +426,120 @@ impl GBuffer {
     }
 }
 
+/// Where [`normals_to`] hands a tile's unit normals: a shader that needs nothing per pixel but
+/// the normal (one directional light, one material, no texture), which shades them as they
+/// come, so they never pass through the g-buffer's planes.
+pub(crate) trait NormalSink<F: F8> {
+    /// Group `gx` of row `y`: no triangle.
+    fn background(&mut self, y: usize, gx: usize);
+    /// Groups `gx .. gx + run` of row `y`, every pixel of one triangle whose normal is the
+    /// same everywhere: `n` in every lane.
+    fn uniform(&mut self, y: usize, gx: usize, run: usize, n: [F; 3]);
+    /// Group `gx` of row `y`: normals `n` in the lanes of the mask `covered`, no triangle in
+    /// the others.
+    fn group(&mut self, y: usize, gx: usize, n: [F; 3], covered: F::I);
+}
+
+/// The normals [`GBuffer::fill`] would store for the tile's covered pixels, handed to `sink`
+/// instead, where `layout` has no channel but the normal (no weights, albedo or material
+/// ids). Each value is the one `fill` stores, by the same operations; a triangle whose normal
+/// does not vary goes to [`NormalSink::uniform`] for its runs of whole groups, so a shader can
+/// shade it once per run.
+#[inline(always)]
+pub(crate) fn normals_to<F: F8>(
+    layout: GBufferLayout,
+    rect: &TileRect,
+    raster: &TileRaster,
+    tris: &FrameTris<'_>,
+    scene: &Scene,
+    sink: &mut impl NormalSink<F>,
+) {
+    debug_assert!(!layout.albedo && !layout.material);
+    let s = raster.size();
+    let gpr = s / crate::raster::LANES;
+    // Every triangle's set-up, flat ones too (a flat triangle's `TriData` is not smooth): the
+    // flat samples are `fill`'s shortcut for flat scenes, which the flat colours cover here.
+    let mut cache = AttrCache::default();
+    let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
+    let whole = rect.w as usize / crate::raster::LANES;
+    let none = F::I::splat(NO_TRIANGLE as i32);
+    for y in 0..rect.h as usize {
+        let py = rect.y0 + y as i32;
+        let mut gx = 0;
+        while gx < groups {
+            let group = F::I::from_wide(raster.vis[y * gpr + gx]);
+            let ids = group.to_array();
+            let first = ids[0];
+            let same = group.cmp_eq(F::I::splat(first)).all();
+            if same && first == NO_TRIANGLE as i32 {
+                sink.background(y, gx);
+                gx += 1;
+                continue;
+            }
+            let px0 = rect.x0 + (gx * 8) as i32;
+            if same && gx < whole {
+                let mut run = 1;
+                while gx + run < whole
+                    && F::I::from_wide(raster.vis[y * gpr + gx + run])
+                        .cmp_eq(F::I::splat(first))
+                        .all()
+                {
+                    run += 1;
+                }
+                if let Cached::Attr(a, d, np) = cache.get(first as u32, tris, scene, layout, false)
+                {
+                    let lanes = NormalLanes::<F>::new(a, d, np, py);
+                    if lanes.smooth {
+                        // The columns stepped by 8, as `GBuffer::write_run` steps them.
+                        let mut px = columns8::<F>(px0);
+                        for g in 0..run {
+                            let n = normalize_or_zero8(lanes.eval(px - lanes.x_ref));
+                            sink.group(y, gx + g, n, F::I::splat(-1));
+                            px = px + F::splat(8.0);
+                        }
+                    } else {
+                        sink.uniform(y, gx, run, normalize_or_zero8(lanes.face));
+                    }
+                } else {
+                    // An id that names no triangle (never in a visibility buffer).
+                    for g in 0..run {
+                        sink.background(y, gx + g);
+                    }
+                }
+                gx += run;
+                continue;
+            }
+            // Several triangles (or some background, or the image's right edge): each
+            // triangle's lanes computed 8 wide and merged into one group of normals.
+            let covered = !group.cmp_eq(none);
+            let on_image = (rect.w as usize - gx * 8).min(8);
+            let mut todo = covered.move_mask() & ((1u32 << on_image) - 1);
+            let zero = F::splat(0.0);
+            let mut n = [zero; 3];
+            while todo != 0 {
+                let id = ids[todo.trailing_zeros() as usize];
+                let lanes_of = group.cmp_eq(F::I::splat(id));
+                todo &= !lanes_of.move_mask();
+                let v = match cache.get(id as u32, tris, scene, layout, false) {
+                    Cached::Attr(a, d, np) => {
+                        let lanes = NormalLanes::<F>::new(a, d, np, py);
+                        lanes.normal(lanes.fx(px0))
+                    }
+                    _ => [zero; 3],
+                };
+                let m = lanes_of.to_bits();
+                n = [
+                    m.blend(v[0], n[0]),
+                    m.blend(v[1], n[1]),
+                    m.blend(v[2], n[2]),
+                ];
+            }
+            sink.group(y, gx, n, covered);
+            gx += 1;
+        }
+    }
+}
+
 /// What interpolation needs of one source triangle, gathered once per triangle rather than per
 /// pixel (a tile's pixels come in runs of the same triangle).
 #[derive(Clone, Copy, Debug)]
@@ -453,7 +567,14 @@ impl<'a> TriData<'a> {
         let t = scene.triangles[src];
         let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
         let (normals, smooth) = match &scene.normals {
-            Normals::PerVertex(nv) => ([nv[i0], nv[i1], nv[i2]], true),
+            // Three bitwise-equal corner normals: the interpolated normal is that one scaled,
+            // so the triangle takes the flat path (one normal, not interpolated per pixel),
+            // which is also the exact value where interpolation would round.
+            Normals::PerVertex(nv) => {
+                let n = [nv[i0], nv[i1], nv[i2]];
+                let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+                (n, bits(n[0]) != bits(n[1]) || bits(n[1]) != bits(n[2]))
+            }
             Normals::PerTriangle(nf) => ([nf[src]; 3], false),
         };
         let m = scene.material_of(src);
@@ -1067,6 +1188,46 @@ mod tests {
             [0, 1, 2].map(|k| b.vertex(Vec3::new(k as f32, (k * k) as f32, 0.0), Some(n[k]), None));
         b.triangle(v, m);
         b.build(Lights::scene_spec()).unwrap()
+    }
+
+    /// In a smooth scene, a triangle whose three corner normals are bitwise equal is not
+    /// interpolated: every pixel gets that normal normalized (which the interpolation gives
+    /// only up to rounding). One corner off by one bit makes it smooth again.
+    #[test]
+    fn equal_corner_normals_are_not_interpolated_in_a_smooth_scene() {
+        let n = Vec3::new(0.3, 0.4, 1.2);
+        let off = Vec3::new(n.x, f32::from_bits(n.y.to_bits() + 1), n.z);
+        let mut b = SceneBuilder::new();
+        let m = b.material(Material::default());
+        for (k, corners) in [[n; 3], [n, off, n]].into_iter().enumerate() {
+            let v = [0, 1, 2].map(|i| {
+                let p = Vec3::new(i as f32 + 3.0 * k as f32, (i * i) as f32, 0.0);
+                b.vertex(p, Some(corners[i]), None)
+            });
+            b.triangle(v, m);
+        }
+        let s = b.build(Lights::scene_spec()).unwrap();
+        assert!(matches!(s.normals, Normals::PerVertex(_)));
+        let layout = GBufferLayout::for_scene(&s);
+        let (flat, smooth) = (TriData::new(&s, layout, 0), TriData::new(&s, layout, 1));
+        assert!(!flat.smooth && smooth.smooth);
+        let a = perspective_attr();
+        let (np, np_smooth) = (flat.normal_planes(&a), smooth.normal_planes(&a));
+        let want = n.normalize_or_zero();
+        for (px, py) in [(0, 0), (7, 3), (-9, 12), (30, -4)] {
+            let (fx, fy) = (px as f32 - a.x_ref, py as f32 - a.y_ref);
+            assert_eq!(flat.normal_at(&np, fx, fy), want, "({px}, {py})");
+            let lanes = NormalLanes::<wide::f32x8>::new(&a, &flat, &np, py);
+            for l in 0..8 {
+                let v = lanes.normal(lanes.fx(px)).map(|v| v.to_array()[l]);
+                assert_eq!(Vec3::from_array(v), want, "({px} + {l}, {py})");
+            }
+            let (b, w) = a.weights(px, py);
+            assert_eq!(flat.sample(b, w).normal, want);
+            // Interpolated, the nearly equal corners give nearly the same normal.
+            let got = smooth.normal_at(&np_smooth, fx, fy);
+            assert!((got - want).length() < 1e-6, "({px}, {py}): {got}");
+        }
     }
 
     /// The normal from the normal planes is the weighted sum of the corner normals,

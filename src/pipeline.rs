@@ -25,7 +25,7 @@ use crate::setup::{
 };
 use crate::shade::{
     flat_direct, flat_frame, flat_values_to_target, shade_sample, shade_tile, shade_tile_to_target,
-    tile_depth_range, FlatColors, FrameLights, ShadeParams, TileColor, TileLights,
+    tile_depth_range, FlatColors, FrameLights, OneLight, ShadeParams, TileColor, TileLights,
 };
 use crate::simd::{Level, F8};
 use crate::target::{split_target, Framebuffer, Target, TileQueue, TileTarget, TileWindow};
@@ -481,6 +481,9 @@ struct TileCtx<'a> {
     params: ShadeParams<'a>,
     /// Where [`flat_direct`] holds for the frame: the flat tiles' colours.
     flat: Option<FlatColors<'a>>,
+    /// No point light, specular material, texture or material id: a tile with nothing
+    /// transparent shades each normal as it interpolates it, where [`OneLight`] applies.
+    fuse: bool,
     lights: &'a FrameLights,
     shading: Shading,
     cluster: bool,
@@ -524,6 +527,10 @@ impl<'a> TileCtx<'a> {
             layout,
             params,
             flat: flat_direct(&params, lights, layout).then(|| FlatColors::new(params, layout)),
+            fuse: !lights.has_points()
+                && params.specular_free
+                && !layout.albedo
+                && !layout.material,
             lights,
             shading,
             cluster: opts.cluster_lights,
@@ -1537,6 +1544,14 @@ fn draw_tile<F: F8>(
                 lanes: std::marker::PhantomData,
             };
             draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
+            if let Some(rows) = target.as_deref_mut().filter(|_| c.fuse) {
+                // The normal is the shader's only input: shaded as it is interpolated, with
+                // no g-buffer in between.
+                if let Some(one) = OneLight::<F>::of(&c.params, c.layout) {
+                    one.fill_and_shade(c.layout, &rect, &wk.raster, c.tris, c.scene, rows);
+                    return true;
+                }
+            }
             wk.gbuf
                 .fill_v::<F>(c.layout, &rect, &wk.raster, c.tris, c.scene);
             if deferred_shade::<F>(wk, c, tile, target) {

@@ -13,7 +13,7 @@
 use crate::binning::FrameTris;
 use crate::binning::{TileGrid, TileRect};
 use crate::camera::Camera;
-use crate::gbuffer::{normalize_or_zero8, GBuffer, GBufferLayout};
+use crate::gbuffer::{normalize_or_zero8, normals_to, GBuffer, GBufferLayout, NormalSink};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
@@ -746,7 +746,7 @@ pub(crate) fn shade_tile_to_target<F: F8>(
 /// Its constants are splatted once per tile and none of the general shader's per-group
 /// choices remain; the operations are [`lit`]'s and [`encode8`]'s, in their order, so the
 /// bytes are the same (`one_light_shader_matches_the_general_one`).
-struct OneLight<F: F8> {
+pub(crate) struct OneLight<F: F8> {
     ambient: [F; 3],
     dir: [F; 3],
     color: [F; 3],
@@ -761,7 +761,7 @@ struct OneLight<F: F8> {
 impl<F: F8> OneLight<F> {
     /// The constants, where the tile's scene and layout are this case.
     #[inline(always)]
-    fn of(p: &ShadeParams<'_>, layout: GBufferLayout) -> Option<Self> {
+    pub(crate) fn of(p: &ShadeParams<'_>, layout: GBufferLayout) -> Option<Self> {
         let scene = p.scene;
         let [light] = scene.lights.directional.as_slice() else {
             return None;
@@ -808,6 +808,28 @@ impl<F: F8> OneLight<F> {
     fn n_dot_l(&self, n: [F; 3]) -> F {
         let d = self.dir;
         F::splat(0.0).max(n[0] * d[0] + n[1] * d[1] + n[2] * d[2])
+    }
+
+    /// Interpolates the tile's normals ([`normals_to`]) and shades and encodes them into its
+    /// target rows, with no g-buffer: the bytes of [`GBuffer::fill`] then
+    /// [`OneLight::groups`].
+    #[inline(always)]
+    pub(crate) fn fill_and_shade(
+        &self,
+        layout: GBufferLayout,
+        rect: &TileRect,
+        raster: &TileRaster,
+        tris: &FrameTris<'_>,
+        scene: &Scene,
+        rows: &mut TileWindow<'_, [u8; 4]>,
+    ) {
+        if self.grey {
+            let mut sink = OneLightSink::<F, true> { one: self, rows };
+            normals_to::<F>(layout, rect, raster, tris, scene, &mut sink);
+        } else {
+            let mut sink = OneLightSink::<F, false> { one: self, rows };
+            normals_to::<F>(layout, rect, raster, tris, scene, &mut sink);
+        }
     }
 
     /// Shades and encodes the tile's groups into its target rows.
@@ -869,6 +891,49 @@ impl<F: F8> OneLight<F> {
                 put_pixels(row, gx, pixels8(px));
             }
         }
+    }
+}
+
+/// [`OneLight`] shading the normals of [`normals_to`] into a tile's target rows as they come:
+/// [`OneLight::groups`]'s colours and bytes, without the g-buffer's normal planes between the
+/// fill and the shader, and one colour per run of a triangle whose normal does not vary.
+struct OneLightSink<'s, 'r, 'w, F: F8, const GREY: bool> {
+    one: &'s OneLight<F>,
+    rows: &'r mut TileWindow<'w, [u8; 4]>,
+}
+
+impl<F: F8, const GREY: bool> OneLightSink<'_, '_, '_, F, GREY> {
+    /// The encoded colour of normals `n` in the lanes of `covered`, the background elsewhere.
+    #[inline(always)]
+    fn encode(&self, n: [F; 3], covered: F::I) -> F::I {
+        if GREY {
+            encode8_grey::<F>(self.one.red(n), covered, self.one.bg)
+        } else {
+            encode8_linear::<F>(self.one.rgb(n), covered, self.one.bg)
+        }
+    }
+}
+
+impl<F: F8, const GREY: bool> NormalSink<F> for OneLightSink<'_, '_, '_, F, GREY> {
+    #[inline(always)]
+    fn background(&mut self, y: usize, gx: usize) {
+        let bg = self.one.bg;
+        put_pixels(self.rows.row(y), gx, [bg; 8]);
+    }
+
+    #[inline(always)]
+    fn uniform(&mut self, y: usize, gx: usize, run: usize, n: [F; 3]) {
+        // Every lane the same normal, so every lane the same colour: encoded once.
+        let px = (self.encode(n, F::I::splat(-1)).to_array()[0] as u32).to_le_bytes();
+        if let Some(dst) = self.rows.row(y).get_mut(gx * 8..(gx + run) * 8) {
+            dst.fill(px);
+        }
+    }
+
+    #[inline(always)]
+    fn group(&mut self, y: usize, gx: usize, n: [F; 3], covered: F::I) {
+        let px = pixels8(self.encode(n, covered));
+        put_pixels(self.rows.row(y), gx, px);
     }
 }
 

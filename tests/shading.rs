@@ -91,6 +91,54 @@ fn forward_equals_deferred_under_the_one_light_shader() {
     }
 }
 
+/// A smooth scene with flat faces in it (a box's faces have three equal corner normals
+/// each) under one directional light, grey and coloured: its tiles shade the normals as they
+/// interpolate them, one colour per run of a flat face, and must give forward shading's bytes.
+#[test]
+fn forward_equals_deferred_on_the_flat_faces_of_a_smooth_scene() {
+    let coloured = tegula::Lights {
+        ambient: Vec3::new(0.1, 0.2, 0.05),
+        directional: vec![tegula::scene::DirectionalLight {
+            direction: Vec3::new(0.3, 0.8, 0.52).normalize(),
+            color: Vec3::new(1.2, 0.7, 0.95),
+        }],
+        points: vec![],
+    };
+    for (lights, diffuse) in [
+        (tegula::Lights::scene_spec(), Vec3::splat(0.8)),
+        (coloured, Vec3::new(0.9, 0.55, 0.3)),
+    ] {
+        let mut b = SceneBuilder::new();
+        let m = b.material(Material::diffuse("one", diffuse));
+        tegula::demo::add_box(
+            &mut b,
+            Vec3::new(-0.6, 0.0, 0.0),
+            Vec3::new(0.5, 0.7, 0.4),
+            m,
+        );
+        tegula::demo::add_sphere(&mut b, Vec3::new(0.7, 0.1, 0.2), 0.6, 24, 12, m);
+        let s = b.build(lights).unwrap();
+        assert!(matches!(s.normals, tegula::scene::Normals::PerVertex(_)));
+        let cam = Camera {
+            eye: Vec3::new(1.5, 1.8, 4.0),
+            ..cam()
+        };
+        let linear = |shading| RenderOptions {
+            encoding: Encoding::Linear,
+            ..opts(shading)
+        };
+        let d = render_with(&s, &cam, 317, 203, linear(Shading::Deferred));
+        let f = render_with(&s, &cam, 317, 203, linear(Shading::Forward));
+        // The box shows three faces of one colour each; the sphere many more colours.
+        let mut colours: Vec<[u8; 4]> = d.color.clone();
+        colours.sort_unstable();
+        colours.dedup();
+        assert!(colours.len() > 20, "{} colours", colours.len());
+        assert_eq!(differing_pixels(&d, &f), 0, "{:?}", s.lights.ambient);
+        assert!(d.depth == f.depth);
+    }
+}
+
 #[test]
 fn light_culling_never_drops_a_light_that_reaches_a_pixel() {
     for (name, s, cam) in opaque_scenes() {
@@ -345,10 +393,11 @@ fn flat_tiles_shade_alike_with_and_without_the_front_ends_colours() {
 }
 
 #[test]
-fn equal_vertex_normals_render_as_their_interpolation_does() {
+fn equal_vertex_normals_render_as_one_normal_per_triangle_does() {
     // transparency_d_tr's every face has one normal at its three corners: the scene keeps one
-    // per triangle, and renders on the flat paths. Its per-vertex form interpolates them per
-    // pixel, which differs from the normal itself by rounding alone.
+    // per triangle, and renders on the flat paths. In its per-vertex form each triangle's
+    // three corners are still equal, so it is not interpolated either: the same bytes, under
+    // both encodings (linear takes the one-light shader).
     let flat = load_spec(&find_model("transparency_d_tr/tr-and-d-issue-43.obj").unwrap());
     let tegula::scene::Normals::PerTriangle(nf) = &flat.normals else {
         panic!("expected one normal per triangle")
@@ -370,25 +419,21 @@ fn equal_vertex_normals_render_as_their_interpolation_does() {
     let cam = spec_camera(&flat);
     let (w, h) = (640, 360);
     for shading in [Shading::Deferred, Shading::Forward] {
-        let a = render_with(&flat, &cam, w, h, opts(shading));
-        let b = render_with(&smooth, &cam, w, h, opts(shading));
-        let drawn = a.color.iter().filter(|p| **p != a.color[0]).count();
-        assert!(drawn > 10_000, "{shading:?}: {drawn} pixels drawn");
-        assert!(a.depth == b.depth, "{shading:?}: depth differs");
-        let worst = a
-            .color
-            .iter()
-            .zip(&b.color)
-            .flat_map(|(p, q)| (0..4).map(move |c| p[c].abs_diff(q[c])))
-            .max();
-        assert!(
-            worst <= Some(1),
-            "{shading:?}: a channel differs by {worst:?}"
-        );
-        let differ = differing_pixels(&a, &b);
-        assert!(
-            differ * 1000 <= drawn,
-            "{shading:?}: {differ} of {drawn} differ"
-        );
+        for encoding in [Encoding::Srgb, Encoding::Linear] {
+            let o = RenderOptions {
+                encoding,
+                ..opts(shading)
+            };
+            let a = render_with(&flat, &cam, w, h, o.clone());
+            let b = render_with(&smooth, &cam, w, h, o);
+            let drawn = a.color.iter().filter(|p| **p != a.color[0]).count();
+            assert!(drawn > 10_000, "{shading:?}: {drawn} pixels drawn");
+            assert!(a.depth == b.depth, "{shading:?}: depth differs");
+            let differ = differing_pixels(&a, &b);
+            assert_eq!(
+                differ, 0,
+                "{shading:?}, {encoding:?}: {differ} of {drawn} differ"
+            );
+        }
     }
 }
