@@ -432,9 +432,11 @@ impl GBuffer {
 pub(crate) trait NormalSink<F: F8> {
     /// Group `gx` of row `y`: no triangle.
     fn background(&mut self, y: usize, gx: usize);
-    /// Groups `gx .. gx + run` of row `y`, every pixel of one triangle whose normal is the
-    /// same everywhere: `n` in every lane.
-    fn uniform(&mut self, y: usize, gx: usize, run: usize, n: [F; 3]);
+    /// Groups `gx .. gx + run` of row `y`, every pixel of triangle `id`, whose normal is the
+    /// same everywhere: `face` normalized ([`normalize_or_zero8`]; `face` in every lane).
+    /// Left to the sink to normalize, so that one which keeps a colour per triangle does it
+    /// once per triangle, not once per run.
+    fn uniform(&mut self, y: usize, gx: usize, run: usize, id: u32, face: [F; 3]);
     /// Group `gx` of row `y`: normals `n` in the lanes of the mask `covered`, no triangle in
     /// the others.
     fn group(&mut self, y: usize, gx: usize, n: [F; 3], covered: F::I);
@@ -488,8 +490,8 @@ pub(crate) fn normals_to<F: F8>(
                 }
                 if let Cached::Attr(a, d, np) = cache.get(first as u32, tris, scene, layout, false)
                 {
-                    let lanes = NormalLanes::<F>::new(a, d, np, py);
-                    if lanes.smooth {
+                    if d.smooth {
+                        let lanes = NormalLanes::<F>::new(a, d, np, py);
                         // The columns stepped by 8, as `GBuffer::write_run` steps them.
                         let mut px = columns8::<F>(px0);
                         for g in 0..run {
@@ -498,7 +500,9 @@ pub(crate) fn normals_to<F: F8>(
                             px = px + F::splat(8.0);
                         }
                     } else {
-                        sink.uniform(y, gx, run, normalize_or_zero8(lanes.face));
+                        let n = d.normals[0];
+                        let face = [F::splat(n.x), F::splat(n.y), F::splat(n.z)];
+                        sink.uniform(y, gx, run, first as u32, face);
                     }
                 } else {
                     // An id that names no triangle (never in a visibility buffer).

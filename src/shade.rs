@@ -824,10 +824,18 @@ impl<F: F8> OneLight<F> {
         rows: &mut TileWindow<'_, [u8; 4]>,
     ) {
         if self.grey {
-            let mut sink = OneLightSink::<F, true> { one: self, rows };
+            let mut sink = OneLightSink::<F, true> {
+                one: self,
+                rows,
+                colours: [(NO_TRIANGLE, [0; 4]); COLOUR_SLOTS],
+            };
             normals_to::<F>(layout, rect, raster, tris, scene, &mut sink);
         } else {
-            let mut sink = OneLightSink::<F, false> { one: self, rows };
+            let mut sink = OneLightSink::<F, false> {
+                one: self,
+                rows,
+                colours: [(NO_TRIANGLE, [0; 4]); COLOUR_SLOTS],
+            };
             normals_to::<F>(layout, rect, raster, tris, scene, &mut sink);
         }
     }
@@ -900,7 +908,14 @@ impl<F: F8> OneLight<F> {
 struct OneLightSink<'s, 'r, 'w, F: F8, const GREY: bool> {
     one: &'s OneLight<F>,
     rows: &'r mut TileWindow<'w, [u8; 4]>,
+    /// The encoded colours of the tile's uniform triangles, direct-mapped by the low bits of
+    /// their ids, as the g-buffer's attribute cache maps them: `(id, colour)`, with
+    /// [`NO_TRIANGLE`] in a slot not yet filled.
+    colours: [(u32, [u8; 4]); COLOUR_SLOTS],
 }
+
+/// Slots of [`OneLightSink::colours`] (a power of two): as many as the attribute cache has.
+const COLOUR_SLOTS: usize = 32;
 
 impl<F: F8, const GREY: bool> OneLightSink<'_, '_, '_, F, GREY> {
     /// The encoded colour of normals `n` in the lanes of `covered`, the background elsewhere.
@@ -922,9 +937,16 @@ impl<F: F8, const GREY: bool> NormalSink<F> for OneLightSink<'_, '_, '_, F, GREY
     }
 
     #[inline(always)]
-    fn uniform(&mut self, y: usize, gx: usize, run: usize, n: [F; 3]) {
-        // Every lane the same normal, so every lane the same colour: encoded once.
-        let px = (self.encode(n, F::I::splat(-1)).to_array()[0] as u32).to_le_bytes();
+    fn uniform(&mut self, y: usize, gx: usize, run: usize, id: u32, face: [F; 3]) {
+        let k = id as usize & (COLOUR_SLOTS - 1);
+        if self.colours[k].0 != id {
+            // Every lane the same normal, so every lane the same colour: encoded once per
+            // triangle (until another one takes its slot).
+            let n = normalize_or_zero8(face);
+            let c = (self.encode(n, F::I::splat(-1)).to_array()[0] as u32).to_le_bytes();
+            self.colours[k] = (id, c);
+        }
+        let px = self.colours[k].1;
         if let Some(dst) = self.rows.row(y).get_mut(gx * 8..(gx + run) * 8) {
             dst.fill(px);
         }
