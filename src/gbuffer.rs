@@ -514,7 +514,8 @@ pub(crate) fn normals_to<F: F8>(
                 continue;
             }
             // Several triangles (or some background, or the image's right edge): each
-            // triangle's lanes computed 8 wide and merged into one group of normals.
+            // triangle's lanes computed 8 wide and merged before the normalization, which
+            // works lane by lane, so one normalization serves all of the group's triangles.
             let covered = !group.cmp_eq(none);
             let on_image = (rect.w as usize - gx * 8).min(8);
             let mut todo = covered.move_mask() & ((1u32 << on_image) - 1);
@@ -527,7 +528,7 @@ pub(crate) fn normals_to<F: F8>(
                 let v = match cache.get(id as u32, tris, scene, layout, false) {
                     Cached::Attr(a, d, np) => {
                         let lanes = NormalLanes::<F>::new(a, d, np, py);
-                        lanes.normal(lanes.fx(px0))
+                        lanes.unnormalized(lanes.fx(px0))
                     }
                     _ => [zero; 3],
                 };
@@ -538,7 +539,7 @@ pub(crate) fn normals_to<F: F8>(
                     m.blend(v[2], n[2]),
                 ];
             }
-            sink.group(y, gx, n, covered);
+            sink.group(y, gx, normalize_or_zero8(n), covered);
             gx += 1;
         }
     }
@@ -868,11 +869,17 @@ impl<F: F8> NormalLanes<F> {
     /// The unit normals (zero where degenerate) at offsets `fx` on the row.
     #[inline(always)]
     fn normal(&self, fx: F) -> [F; 3] {
-        normalize_or_zero8(if self.smooth {
+        normalize_or_zero8(self.unnormalized(fx))
+    }
+
+    /// [`NormalLanes::normal`] before its normalization.
+    #[inline(always)]
+    fn unnormalized(&self, fx: F) -> [F; 3] {
+        if self.smooth {
             self.eval(fx)
         } else {
             self.face
-        })
+        }
     }
 
     /// The normal planes at offsets `fx` on the row, before normalization.
