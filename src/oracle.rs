@@ -321,8 +321,12 @@ fn renderer(threads: usize, tile: u32, simd: Simd) -> &'static Mutex<Renderer> {
 
 /// The whole pipeline on a small arbitrary scene (a few triangles, a camera, lights): no panic,
 /// and the same bytes for 1 and 2 threads, for three tile sizes, and for the AVX2 and baseline
-/// tile kernels (the run-time dispatch).
+/// tile kernels (the run-time dispatch). Where the input's last byte ends in three set bits,
+/// the scene is plain (one material, no point light): under the default linear encoding, the
+/// case of the one-light shader's fused tiles. (A rare value, so that most of the corpus made
+/// before it keeps its scenes.)
 pub fn check_render(data: &[u8]) -> Result<(), String> {
+    let plain = data.last().is_some_and(|v| v & 7 == 7);
     let mut b = Bytes::new(data);
     let w = 1 + (b.u8() as u32 % 64);
     let h = 1 + (b.u8() as u32 % 64);
@@ -339,11 +343,15 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
     let build = |copies: usize, lights: Lights| {
         let mut sb = SceneBuilder::new();
         let m1 = sb.material(crate::Material::default());
-        let m2 = sb.material(crate::Material {
-            specular: Vec3::splat(0.5),
-            shininess,
-            ..crate::Material::default()
-        });
+        let m2 = if plain {
+            m1
+        } else {
+            sb.material(crate::Material {
+                specular: Vec3::splat(0.5),
+                shininess,
+                ..crate::Material::default()
+            })
+        };
         let ids: Vec<u32> = corners
             .iter()
             .map(|&(p, n)| sb.vertex(p, n, None))
@@ -363,6 +371,9 @@ pub fn check_render(data: &[u8]) -> Result<(), String> {
             intensity: b.f32(),
             radius: b.f32(),
         });
+    }
+    if plain {
+        lights.points.clear();
     }
     let scene = build(1, lights.clone()).map_err(|e| format!("builder: {e}"))?;
     let camera = Camera {
