@@ -446,7 +446,7 @@ pub(crate) trait NormalSink<F: F8> {
 /// instead, where `layout` has no channel but the normal (no weights, albedo or material
 /// ids). Each value is the one `fill` stores, by the same operations; a triangle whose normal
 /// does not vary goes to [`NormalSink::uniform`] for its runs of whole groups, so a shader can
-/// shade it once per run.
+/// shade it once, not per pixel.
 #[inline(always)]
 pub(crate) fn normals_to<F: F8>(
     layout: GBufferLayout,

@@ -904,7 +904,7 @@ impl<F: F8> OneLight<F> {
 
 /// [`OneLight`] shading the normals of [`normals_to`] into a tile's target rows as they come:
 /// [`OneLight::groups`]'s colours and bytes, without the g-buffer's normal planes between the
-/// fill and the shader, and one colour per run of a triangle whose normal does not vary.
+/// fill and the shader, and one colour per tile for a triangle whose normal does not vary.
 struct OneLightSink<'s, 'r, 'w, F: F8, const GREY: bool> {
     one: &'s OneLight<F>,
     rows: &'r mut TileWindow<'w, [u8; 4]>,
