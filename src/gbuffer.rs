@@ -188,14 +188,7 @@ impl GBuffer {
                 if same && gx < whole {
                     // The following groups of the same triangle, in one pass that sets up its
                     // constants once.
-                    let mut run = 1;
-                    while gx + run < whole
-                        && F::I::from_wide(raster.vis[y * gpr + gx + run])
-                            .cmp_eq(F::I::splat(ids[0]))
-                            .all()
-                    {
-                        run += 1;
-                    }
+                    let run = run_length::<F>(&raster.vis, y * gpr, gx, whole, ids[0]);
                     match cache.get(first, tris, scene, layout, flat) {
                         Cached::Flat(c) => {
                             for g in 0..run {
@@ -480,14 +473,7 @@ pub(crate) fn normals_to<F: F8>(
             }
             let px0 = rect.x0 + (gx * 8) as i32;
             if same && gx < whole {
-                let mut run = 1;
-                while gx + run < whole
-                    && F::I::from_wide(raster.vis[y * gpr + gx + run])
-                        .cmp_eq(F::I::splat(first))
-                        .all()
-                {
-                    run += 1;
-                }
+                let run = run_length::<F>(&raster.vis, y * gpr, gx, whole, first);
                 if let Cached::Attr(a, d, np) = cache.get(first as u32, tris, scene, layout, false)
                 {
                     if d.smooth {
@@ -543,6 +529,22 @@ pub(crate) fn normals_to<F: F8>(
             gx += 1;
         }
     }
+}
+
+/// How many groups of the row starting at `vis[row]`, from its group `gx` (which holds `id` in
+/// every lane) up to before its group `whole`, hold `id` in every lane: a row's run of one
+/// triangle.
+#[inline(always)]
+fn run_length<F: F8>(vis: &[wide::i32x8], row: usize, gx: usize, whole: usize, id: i32) -> usize {
+    let mut run = 1;
+    while gx + run < whole
+        && F::I::from_wide(vis[row + gx + run])
+            .cmp_eq(F::I::splat(id))
+            .all()
+    {
+        run += 1;
+    }
+    run
 }
 
 /// What interpolation needs of one source triangle, gathered once per triangle rather than per

@@ -481,8 +481,9 @@ struct TileCtx<'a> {
     params: ShadeParams<'a>,
     /// Where [`flat_direct`] holds for the frame: the flat tiles' colours.
     flat: Option<FlatColors<'a>>,
-    /// No point light, specular material, texture or material id: a tile with nothing
-    /// transparent shades each normal as it interpolates it, where [`OneLight`] applies.
+    /// No point light and no specular material: a tile with nothing transparent shades each
+    /// normal as it interpolates it, where [`OneLight`] applies (no texture, no material ids,
+    /// one directional light, linear encoding).
     fuse: bool,
     lights: &'a FrameLights,
     shading: Shading,
@@ -527,10 +528,7 @@ impl<'a> TileCtx<'a> {
             layout,
             params,
             flat: flat_direct(&params, lights, layout).then(|| FlatColors::new(params, layout)),
-            fuse: !lights.has_points()
-                && params.specular_free
-                && !layout.albedo
-                && !layout.material,
+            fuse: !lights.has_points() && params.specular_free,
             lights,
             shading,
             cluster: opts.cluster_lights,

@@ -803,6 +803,17 @@ impl<F: F8> OneLight<F> {
         self.diffuse[0] * (self.ambient[0] + self.color[0] * self.n_dot_l(n))
     }
 
+    /// The encoded colour of normals `n` in the lanes of `covered`, the background elsewhere;
+    /// one channel computed for all three where `GREY`.
+    #[inline(always)]
+    fn encode<const GREY: bool>(&self, n: [F; 3], covered: F::I) -> F::I {
+        if GREY {
+            encode8_grey::<F>(self.red(n), covered, self.bg)
+        } else {
+            encode8_linear::<F>(self.rgb(n), covered, self.bg)
+        }
+    }
+
     /// `max(0, n · l)`, as [`lit`] computes it.
     #[inline(always)]
     fn n_dot_l(&self, n: [F; 3]) -> F {
@@ -890,11 +901,7 @@ impl<F: F8> OneLight<F> {
                 } else {
                     let i = gx * 8;
                     let n = [group8::<F>(nx, i), group8::<F>(ny, i), group8::<F>(nz, i)];
-                    if GREY {
-                        encode8_grey::<F>(self.red(n), !empty, self.bg)
-                    } else {
-                        encode8_linear::<F>(self.rgb(n), !empty, self.bg)
-                    }
+                    self.encode::<GREY>(n, !empty)
                 };
                 put_pixels(row, gx, pixels8(px));
             }
@@ -917,18 +924,6 @@ struct OneLightSink<'s, 'r, 'w, F: F8, const GREY: bool> {
 /// Slots of [`OneLightSink::colours`] (a power of two): as many as the attribute cache has.
 const COLOUR_SLOTS: usize = 32;
 
-impl<F: F8, const GREY: bool> OneLightSink<'_, '_, '_, F, GREY> {
-    /// The encoded colour of normals `n` in the lanes of `covered`, the background elsewhere.
-    #[inline(always)]
-    fn encode(&self, n: [F; 3], covered: F::I) -> F::I {
-        if GREY {
-            encode8_grey::<F>(self.one.red(n), covered, self.one.bg)
-        } else {
-            encode8_linear::<F>(self.one.rgb(n), covered, self.one.bg)
-        }
-    }
-}
-
 impl<F: F8, const GREY: bool> NormalSink<F> for OneLightSink<'_, '_, '_, F, GREY> {
     #[inline(always)]
     fn background(&mut self, y: usize, gx: usize) {
@@ -943,7 +938,8 @@ impl<F: F8, const GREY: bool> NormalSink<F> for OneLightSink<'_, '_, '_, F, GREY
             // Every lane the same normal, so every lane the same colour: encoded once per
             // triangle (until another one takes its slot).
             let n = normalize_or_zero8(face);
-            let c = (self.encode(n, F::I::splat(-1)).to_array()[0] as u32).to_le_bytes();
+            let c =
+                (self.one.encode::<GREY>(n, F::I::splat(-1)).to_array()[0] as u32).to_le_bytes();
             self.colours[k] = (id, c);
         }
         let px = self.colours[k].1;
@@ -954,7 +950,7 @@ impl<F: F8, const GREY: bool> NormalSink<F> for OneLightSink<'_, '_, '_, F, GREY
 
     #[inline(always)]
     fn group(&mut self, y: usize, gx: usize, n: [F; 3], covered: F::I) {
-        let px = pixels8(self.encode(n, covered));
+        let px = pixels8(self.one.encode::<GREY>(n, covered));
         put_pixels(self.rows.row(y), gx, px);
     }
 }
