@@ -11,8 +11,10 @@ use crate::limits::CHUNK_LOCAL_BITS;
 use crate::raster::{NothingHidden, Occlusion};
 use crate::scene::Scene;
 use crate::setup::{
-    attr_from_corners, classify_binned, raster_setup, source_corners, TriAttr, TriSetup,
+    attr_from_corners, classify_binned, raster_setup, setup8, source_corners, Corners8, Setup8,
+    TriAttr, TriSetup,
 };
+use crate::simd::F8;
 use crate::vertex::{Vertices, Viewport};
 
 /// The screen's division into square tiles.
@@ -445,6 +447,54 @@ impl<'a> FrameTris<'a> {
             }
             Some((self.shift_setup(raster_setup(&c, &self.vp, 0)), r))
         }
+    }
+
+    /// Sets up the entries of `refs` (at most eight, the rest are ignored) that are binned by
+    /// reference, together ([`setup8`]), for [`FrameTris::setup_in`] to hand out one by one.
+    #[inline(always)]
+    pub(crate) fn setup8<F: F8>(&self, refs: &[TriRef]) -> Setup8 {
+        let mut corners = Corners8::default();
+        let mut set = 0u32;
+        let screen = &self.verts.screen;
+        for (l, &r) in refs.iter().enumerate().take(8) {
+            // A stored entry (`STORED` is the top bit, past any index) or a bad index leaves its
+            // lane unset, for `setup_in` to pass on to `setup_before`.
+            let Some(t) = self.scene.triangles.get(r as usize) else {
+                continue;
+            };
+            if let (Some(a), Some(b), Some(c)) = (
+                screen.get(t[0] as usize),
+                screen.get(t[1] as usize),
+                screen.get(t[2] as usize),
+            ) {
+                corners.set(0, l, a);
+                corners.set(1, l, b);
+                corners.set(2, l, c);
+                set |= 1 << l;
+            }
+        }
+        setup8::<F>(&corners, set, &self.vp)
+    }
+
+    /// What [`FrameTris::setup_before`] answers for entry `r`, lane `l` of the entries that
+    /// `batch` was made from: taken from the batch where it holds the set-up.
+    #[inline(always)]
+    pub(crate) fn setup_in(
+        &self,
+        chunk: usize,
+        batch: &Setup8,
+        l: usize,
+        r: TriRef,
+        bound: &impl Occlusion,
+    ) -> Option<(TriSetup, u32)> {
+        if !batch.has(l) {
+            return self.setup_before(chunk, r, bound);
+        }
+        let (zmin, bbox) = batch.bounds(l);
+        if bound.hides(zmin) || bound.hides_box(zmin, bbox) {
+            return None;
+        }
+        Some((self.shift_setup(batch.lane(l)), r))
     }
 
     /// Starts loading what [`FrameTris::setup`] of entry `r` will read.

@@ -8,14 +8,19 @@
 //! Output never depends on the thread count or the tile size: every per-pixel value is a function
 //! of the pixel's position and the triangles binned to it, visited in submission order.
 
-use crate::binning::{stored_id, ChunkBins, FrameTris, FrontStats, TileGrid, TileRect, STORED};
+use crate::binning::{
+    stored_id, ChunkBins, FrameTris, FrontStats, TileGrid, TileRect, TriRef, STORED,
+};
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
 use crate::gbuffer::{GBuffer, GBufferLayout};
 use crate::gbuffer::{NormalPlanes, TriData};
 use crate::limits;
-use crate::raster::{count_coverage, mark_partial, AlphaTest, DepthBound, TileRaster};
+use crate::raster::{
+    count_coverage, mark_partial, AlphaTest, DepthBound, NothingHidden, Occlusion, TileRaster,
+    LANES,
+};
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
@@ -1590,14 +1595,7 @@ fn draw_bins<F: F8>(
         // Too few entries for a refresh: no bound would hide anything.
         for (ci, chunk) in c.tris.chunks.iter().enumerate() {
             let bin = chunk.bin(tile);
-            for (k, &r) in bin.iter().enumerate() {
-                if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
-                    c.tris.prefetch(ci, ahead);
-                }
-                if let Some((t, id)) = c.tris.setup(ci, r) {
-                    draw.draw(raster, rect, &t, ci, id);
-                }
-            }
+            draw_entries::<F>(raster, rect, c, ci, bin, 0..bin.len(), &NothingHidden, draw);
         }
         return;
     }
@@ -1609,19 +1607,10 @@ fn draw_bins<F: F8>(
         while k < bin.len() {
             // Up to the next refresh, a loop without the refresh in it: as an out-of-line call
             // there it cost the loop its vector registers (+3% instructions on grid_100k).
-            let start = k;
             let end = bin.len().min(k + bound.left());
-            while k < end {
-                if let Some(&ahead) = bin.get(k + PREFETCH_AHEAD) {
-                    c.tris.prefetch(ci, ahead);
-                }
-                match bin.get(k).and_then(|&r| c.tris.setup_before(ci, r, bound)) {
-                    Some((t, id)) => draw.draw(raster, rect, &t, ci, id),
-                    None => culled += 1,
-                }
-                k += 1;
-            }
-            bound.advance::<F>(end - start, raster);
+            culled += draw_entries::<F>(raster, rect, c, ci, bin, k..end, bound, draw);
+            bound.advance::<F>(end - k, raster);
+            k = end;
         }
     }
     if culled > 0 {
@@ -1629,6 +1618,55 @@ fn draw_bins<F: F8>(
             .depth_culled
             .fetch_add(culled, std::sync::atomic::Ordering::Relaxed);
     }
+}
+
+/// Fewest bin entries set up together ([`FrameTris::setup8`]); shorter runs are set up one by
+/// one. Of 2, 3 and 4, 4 ran the fewest instructions on suzanne and cornell_box_sphere
+/// (callgrind), whose tiles hold few entries each; 6 and 8, tried on an earlier form, more.
+const BATCH_MIN: usize = 4;
+
+/// Sets up and draws entries `range` of chunk `ci`'s bin `bin`, in order, eight at a time where
+/// there are at least [`BATCH_MIN`]; returns how many `bound` hid.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn draw_entries<F: F8>(
+    raster: &mut TileRaster,
+    rect: &TileRect,
+    c: &TileCtx<'_>,
+    ci: usize,
+    bin: &[TriRef],
+    range: std::ops::Range<usize>,
+    bound: &impl Occlusion,
+    draw: &mut impl DrawTri,
+) -> u64 {
+    let mut culled = 0;
+    let mut k = range.start;
+    while k < range.end {
+        let n = (range.end - k).min(LANES);
+        let Some(refs) = bin.get(k..k + n) else {
+            break;
+        };
+        // The next entries' triangles and corners, while these are drawn: a tile's triangles
+        // lie scattered through the scene's arrays, and each would cost a cache miss.
+        for &ahead in bin.get(k + n..).unwrap_or_default().iter().take(n) {
+            c.tris.prefetch(ci, ahead);
+        }
+        let batch = (n >= BATCH_MIN).then(|| c.tris.setup8::<F>(refs));
+        for (l, &r) in refs.iter().enumerate() {
+            // One call site of `draw` for both kinds of set-up (with one per kind, suzanne ran
+            // 19.75 rather than 19.70 M instructions per frame).
+            let setup = match &batch {
+                Some(b) => c.tris.setup_in(ci, b, l, r, bound),
+                None => c.tris.setup_before(ci, r, bound),
+            };
+            match setup {
+                Some((t, id)) => draw.draw(raster, rect, &t, ci, id),
+                None => culled += 1,
+            }
+        }
+        k += n;
+    }
+    culled
 }
 
 /// The forward path's opaque pass over a tile: every fragment that passes is shaded when it is
@@ -1715,10 +1753,6 @@ impl DrawTri for DrawShaded<'_, '_> {
         });
     }
 }
-
-/// How many bin entries ahead the rasterizer prefetches set-up triangles: a tile's triangles lie
-/// scattered through the chunk's array, and each costs a cache miss otherwise.
-const PREFETCH_AHEAD: usize = 4;
 
 /// Asks the CPU to start loading `len` bytes at `t` into the cache.
 #[inline(always)]

@@ -379,6 +379,76 @@ pub(crate) enum Verdict {
 /// `Δ·Δ < 2^28` for the area, and the edge values at the box's centres likewise.
 const SMALL: i32 = 1 << 13;
 
+/// Corner offsets below this many sub-pixel units keep [`setup8`]'s area, `Δ·Δ − Δ·Δ`, within
+/// `i32`: each product is below 2^30. Nothing else it computes in lanes grows with the
+/// triangle (the corners and the target's centre lie within `±2^21`).
+const SETUP_SMALL: i32 = 1 << 15;
+
+/// Eight triangles' snapped corners in lanes (lane `l` triangle `l`, corners in submitted
+/// order), with what [`classify8`] and [`setup8`] both derive first: the size bound, the
+/// signed area and orientation, and the pixel box of [`classify_binned`].
+struct Lanes8<F: F8> {
+    x: [F::I; 3],
+    y: [F::I; 3],
+    /// Depth and `1/w` of each corner, as bits.
+    zw: [[F::I; 2]; 3],
+    /// Lanes whose corners lie within `small` of corner 0 on each axis (the others wrap).
+    small: F::I,
+    /// Twice the signed area (negative where front-facing).
+    area: F::I,
+    /// Front-facing lanes.
+    front: F::I,
+    /// `[x0, y0, x1, y1]`, inclusive, possibly empty.
+    bbox: [F::I; 4],
+}
+
+impl<F: F8> Lanes8<F> {
+    #[inline(always)]
+    fn new(c: &Corners8, vp: &Viewport, small: i32) -> Lanes8<F> {
+        let i = F::I::splat;
+        let zero = i(0);
+        let [q0, q1, q2] = [
+            F::I::transpose(&c.q[0]),
+            F::I::transpose(&c.q[1]),
+            F::I::transpose(&c.q[2]),
+        ];
+        let x = [q0[0], q1[0], q2[0]];
+        let y = [q0[1], q1[1], q2[1]];
+        let (d1x, d1y) = (x[1] - x[0], y[1] - y[0]);
+        let (d2x, d2y) = (x[2] - x[0], y[2] - y[0]);
+        let within = |d: F::I| d.cmp_gt(i(-small)) & d.cmp_lt(i(small));
+        let area = d1x * d2y - d2x * d1y;
+        // The pixel box, as in `classify_binned`.
+        let (m, half) = (i(vp.sample_margin), i(vp.one / 2));
+        let xmin = x[0].min(x[1]).min(x[2]) - m;
+        let xmax = x[0].max(x[1]).max(x[2]) + m;
+        let ymin = y[0].min(y[1]).min(y[2]) - m;
+        let ymax = y[0].max(y[1]).max(y[2]) + m;
+        let ceil_shr = |a: F::I| zero - (zero - a).shr(vp.bits);
+        Lanes8 {
+            x,
+            y,
+            zw: [[q0[2], q0[3]], [q1[2], q1[3]], [q2[2], q2[3]]],
+            small: within(d1x) & within(d1y) & within(d2x) & within(d2y),
+            area,
+            front: area.cmp_lt(zero),
+            bbox: [
+                (i(vp.cx) + ceil_shr(xmin - half)).max(zero),
+                (i(vp.cy) + ceil_shr(ymin - half)).max(zero),
+                (i(vp.cx) + (xmax - half).shr(vp.bits)).min(i(vp.width as i32 - 1)),
+                (i(vp.cy) + (ymax - half).shr(vp.bits)).min(i(vp.height as i32 - 1)),
+            ],
+        }
+    }
+}
+
+/// Corner values re-ordered as [`classify_binned`] does: corners 1 and 2 swapped in the
+/// `front` lanes, so that the area is positive.
+#[inline(always)]
+fn oriented<I: I8>(front: I, v: [I; 3]) -> [I; 3] {
+    [v[0], front.blend(v[2], v[1]), front.blend(v[1], v[2])]
+}
+
 /// [`classify`] (and [`covers_a_centre`] where `drop_uncovered`) of eight triangles at once, in
 /// `i32` lanes: the same verdicts, checked in the same order, and the same pixel boxes, for
 /// every triangle whose corners lie within [`SMALL`] of its corner 0; larger ones answer
@@ -395,32 +465,17 @@ pub(crate) fn classify8<F: F8>(
 ) -> ([Verdict; 8], [[i32; 8]; 4]) {
     let i = F::I::splat;
     let zero = i(0);
-    let [q0, q1, q2] = [
-        F::I::transpose(&c.q[0]),
-        F::I::transpose(&c.q[1]),
-        F::I::transpose(&c.q[2]),
-    ];
-    let x = [q0[0], q1[0], q2[0]];
-    let y = [q0[1], q1[1], q2[1]];
-    let zw = [[q0[2], q0[3]], [q1[2], q1[3]], [q2[2], q2[3]]];
-    let (d1x, d1y) = (x[1] - x[0], y[1] - y[0]);
-    let (d2x, d2y) = (x[2] - x[0], y[2] - y[0]);
-    let within = |d: F::I| d.cmp_gt(i(-SMALL)) & d.cmp_lt(i(SMALL));
-    let small = within(d1x) & within(d1y) & within(d2x) & within(d2y);
-    let area = d1x * d2y - d2x * d1y;
-    let front = area.cmp_lt(zero);
+    let Lanes8 {
+        x,
+        y,
+        zw,
+        small,
+        area,
+        front,
+        bbox: [x0, y0, x1, y1],
+    } = Lanes8::<F>::new(c, vp, SMALL);
+    let half = i(vp.one / 2);
     let degenerate = area.cmp_eq(zero);
-    // The pixel box, as in `classify_binned`.
-    let (m, half) = (i(vp.sample_margin), i(vp.one / 2));
-    let xmin = x[0].min(x[1]).min(x[2]) - m;
-    let xmax = x[0].max(x[1]).max(x[2]) + m;
-    let ymin = y[0].min(y[1]).min(y[2]) - m;
-    let ymax = y[0].max(y[1]).max(y[2]) + m;
-    let ceil_shr = |a: F::I| zero - (zero - a).shr(vp.bits);
-    let x0 = (i(vp.cx) + ceil_shr(xmin - half)).max(zero);
-    let x1 = (i(vp.cx) + (xmax - half).shr(vp.bits)).min(i(vp.width as i32 - 1));
-    let y0 = (i(vp.cy) + ceil_shr(ymin - half)).max(zero);
-    let y1 = (i(vp.cy) + (ymax - half).shr(vp.bits)).min(i(vp.height as i32 - 1));
     let empty = x0.cmp_gt(x1) | y0.cmp_gt(y1);
     let mut finite = i(-1);
     for [z, w] in zw {
@@ -435,8 +490,7 @@ pub(crate) fn classify8<F: F8>(
         let one = i(vp.one);
         let sx = (x0 - i(vp.cx)) * one + half;
         let sy = (y0 - i(vp.cy)) * one + half;
-        let vx = [x[0], front.blend(x[2], x[1]), front.blend(x[1], x[2])];
-        let vy = [y[0], front.blend(y[2], y[1]), front.blend(y[1], y[2])];
+        let (vx, vy) = (oriented(front, x), oriented(front, y));
         let mut inside = [i(-1); 4];
         for k in 0..3 {
             let (ax, ay, bx, by) = (vx[k], vy[k], vx[(k + 1) % 3], vy[(k + 1) % 3]);
@@ -486,6 +540,144 @@ pub(crate) fn classify8<F: F8>(
         verdicts,
         [x0.to_array(), y0.to_array(), x1.to_array(), y1.to_array()],
     )
+}
+
+/// [`classify_binned`] and [`raster_setup`] of eight triangles at once, for the bin entries
+/// that are set up again in their tiles: per lane the same [`TriSetup`], to the bit, for every
+/// triangle within [`SETUP_SMALL`] of its corner 0 ([`Setup8::lane`]; larger ones are left to the
+/// scalar set-up). The lanes hold what the set-up computes in `i32` and `f32`; only the edge
+/// constants, which need 64 bits, and the depth range are finished per lane.
+///
+/// Exact: the integer steps and offsets are those of the scalar code, within `i32` because
+/// snapped corners and the target's centre lie within `±2^21` sub-pixel units; the planes are
+/// the same `f32` operations in the same order (no fused multiply-add), and `SETUP_SMALL` keeps the
+/// area below `2^27`, so converting it from `i32` rounds as converting it from `i64` does.
+pub(crate) struct Setup8 {
+    /// Lanes set up here: those with corners, within [`SETUP_SMALL`].
+    small: u32,
+    /// Front-facing lanes.
+    front: u32,
+    /// The flags every lane has: the depth format's and the sub-pixel bits.
+    flags: u32,
+    a: [[i32; 8]; 3],
+    b: [[i32; 8]; 3],
+    /// Pixel `(0, 0)`'s sample relative to each edge's first corner, in sub-pixel units.
+    ox: [[i32; 8]; 3],
+    oy: [[i32; 8]; 3],
+    /// The fill rule's bias per edge (0 or −1).
+    bias: [[i32; 8]; 3],
+    bbox: [[i32; 8]; 4],
+    /// The corners' depths, re-ordered as the set-up orders the corners.
+    z: [[f32; 8]; 3],
+    /// The nearest corner's depth (for occlusion tests, which only compare it).
+    zmin: [f32; 8],
+    zdx: [f32; 8],
+    zdy: [f32; 8],
+    x_ref: [f32; 8],
+    y_ref: [f32; 8],
+}
+
+/// See [`Setup8`]; `lanes` has a bit for each lane whose corners `c` holds (the others are
+/// garbage, and [`Setup8::has`] says no for them).
+#[inline(always)]
+pub(crate) fn setup8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> Setup8 {
+    let i = F::I::splat;
+    let zero = i(0);
+    let l = Lanes8::<F>::new(c, vp, SETUP_SMALL);
+    let (x, y) = (oriented(l.front, l.x), oriented(l.front, l.y));
+    let z = oriented(l.front, [l.zw[0][0], l.zw[1][0], l.zw[2][0]]).map(I8::to_bits);
+    let (one, half) = (vp.one, vp.one / 2);
+    let (ox, oy) = (i(half - vp.cx * one), i(half - vp.cy * one));
+    let mut edges = [[[0i32; 8]; 3]; 5];
+    for k in 0..3 {
+        let (ax, ay) = (x[k], y[k]);
+        let (dx, dy) = (x[(k + 1) % 3] - ax, y[(k + 1) % 3] - ay);
+        let top_left = (dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero);
+        edges[0][k] = (zero - dy).to_array();
+        edges[1][k] = dx.to_array();
+        edges[2][k] = (ox - ax).to_array();
+        edges[3][k] = (oy - ay).to_array();
+        edges[4][k] = (!top_left).to_array();
+    }
+    let [a, b, ox, oy, bias] = edges;
+    // `Planes` in lanes.
+    let inv_one = F::splat(1.0 / one as f32);
+    let f = F::from_i32;
+    let (e1x, e1y) = (f(x[1] - x[0]) * inv_one, f(y[1] - y[0]) * inv_one);
+    let (e2x, e2y) = (f(x[2] - x[0]) * inv_one, f(y[2] - y[0]) * inv_one);
+    let area = l.front.blend(zero - l.area, l.area);
+    let inv_area = F::splat(one as f32 * one as f32) / f(area);
+    let (d1, d2) = (z[1] - z[0], z[2] - z[0]);
+    Setup8 {
+        small: l.small.move_mask() & lanes,
+        front: l.front.move_mask(),
+        flags: if vp.depth.unorm_scale().is_some() {
+            FLAG_UNORM_DEPTH
+        } else {
+            0
+        } | (vp.bits << 24),
+        a,
+        b,
+        ox,
+        oy,
+        bias,
+        bbox: l.bbox.map(I8::to_array),
+        z: z.map(F8::to_array),
+        zmin: z[0].min(z[1]).min(z[2]).to_array(),
+        zdx: ((d1 * e2y - d2 * e1y) * inv_area).to_array(),
+        zdy: ((d2 * e1x - d1 * e2x) * inv_area).to_array(),
+        x_ref: (F::splat(vp.cx as f32) + f(x[0]) * inv_one - F::splat(0.5)).to_array(),
+        y_ref: (F::splat(vp.cy as f32) + f(y[0]) * inv_one - F::splat(0.5)).to_array(),
+    }
+}
+
+impl Setup8 {
+    /// Whether lane `l` was set up here ([`Setup8::lane`] holds its set-up).
+    #[inline(always)]
+    pub fn has(&self, l: usize) -> bool {
+        self.small >> l & 1 != 0
+    }
+
+    /// Lane `l`'s nearest corner depth and pixel box: what an occlusion test looks at.
+    #[inline(always)]
+    pub fn bounds(&self, l: usize) -> (f32, [i32; 4]) {
+        let bb = &self.bbox;
+        (self.zmin[l], [bb[0][l], bb[1][l], bb[2][l], bb[3][l]])
+    }
+
+    /// Lane `l`'s set-up, as `raster_setup(&classify_binned(..), vp, 0)` gives it; only for a
+    /// lane that [`Setup8::has`].
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> TriSetup {
+        let k0 = |k: usize| {
+            self.b[k][l] as i64 * self.oy[k][l] as i64
+                + self.a[k][l] as i64 * self.ox[k][l] as i64
+                + self.bias[k][l] as i64
+        };
+        let z = [self.z[0][l], self.z[1][l], self.z[2][l]];
+        let bb = &self.bbox;
+        TriSetup {
+            a: [self.a[0][l], self.a[1][l], self.a[2][l]],
+            b: [self.b[0][l], self.b[1][l], self.b[2][l]],
+            k0: [k0(0), k0(1), k0(2)],
+            bbox: [bb[0][l], bb[1][l], bb[2][l], bb[3][l]],
+            z: Plane {
+                c: z[0],
+                dx: self.zdx[l],
+                dy: self.zdy[l],
+            },
+            zmin: z[0].min(z[1]).min(z[2]),
+            zmax: z[0].max(z[1]).max(z[2]),
+            x_ref: self.x_ref[l],
+            y_ref: self.y_ref[l],
+            flags: self.flags
+                | if self.front >> l & 1 != 0 {
+                    FLAG_FRONT
+                } else {
+                    0
+                },
+        }
+    }
 }
 
 /// Linear functions of the pixel position through the three corners' values.
@@ -817,6 +1009,98 @@ mod tests {
             }
             assert!(hit > 1000 && miss > 1000, "{hit} covering, {miss} not");
         }
+    }
+
+    /// What `setup8` answers for lane `l`, through the public scalar set-up's shape: the lane's
+    /// set-up and occlusion bounds, or `None` where it leaves the lane to the scalar code.
+    fn lanes8<F: F8>(c: &Corners8, vp: &Viewport) -> [Option<(TriSetup, f32, [i32; 4])>; 8] {
+        let s = setup8::<F>(c, 0xff, vp);
+        std::array::from_fn(|l| {
+            s.has(l).then(|| {
+                let (zmin, bbox) = s.bounds(l);
+                (s.lane(l), zmin, bbox)
+            })
+        })
+    }
+
+    #[test]
+    fn eight_lane_setup_equals_the_scalar_setup_to_the_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (mut lanes, mut scalar) = (0, 0);
+        for (w, h, bits, depth) in [
+            (1920, 1080, 8, crate::vertex::DepthFormat::D32f),
+            (301, 187, 4, crate::vertex::DepthFormat::D16),
+            (64, 48, 6, crate::vertex::DepthFormat::D32fRev),
+        ] {
+            let mut vp = Viewport::with_subpixel_bits(w, h, bits).with_depth(depth, 0.1, 100.0);
+            for round in 0..4000 {
+                // Every other round with a multisampling margin, which widens the boxes.
+                vp.sample_margin = if round % 2 == 0 { 0 } else { vp.one / 2 };
+                let one = vp.one as i64;
+                let mut c = Corners8::default();
+                let mut tris = [[ScreenVertex::default(); 3]; 8];
+                for (l, t) in tris.iter_mut().enumerate() {
+                    // Sizes from a fraction of a pixel to beyond `SETUP_SMALL`, anywhere in the
+                    // guard band (corners may lie off the target).
+                    let extent = one << (next() % 10) as i64;
+                    let band = (crate::limits::GUARD_BAND_PX as i64 - 300) * one;
+                    let (ox, oy) = match round % 3 {
+                        0 => (0, 0),
+                        _ => ((next() as i64 % band), (next() as i64 % band)),
+                    };
+                    for (k, v) in t.iter_mut().enumerate() {
+                        let z = (next() % 1000) as f32 / 999.0;
+                        *v = ScreenVertex {
+                            x: (ox + next() as i64 % extent) as i32,
+                            y: (oy + next() as i64 % extent) as i32,
+                            // Equal depths on some corners, signed zero among them.
+                            z: if next() % 8 == 0 { -0.0 } else { z },
+                            inv_w: 0.5 + z,
+                        };
+                        c.set(k, l, v);
+                    }
+                }
+                let got = lanes8::<wide::f32x8>(&c, &vp);
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::has_avx2() {
+                    // SAFETY: `has_avx2()` returned true.
+                    let avx = unsafe {
+                        crate::simd::avx2::run(|| lanes8::<crate::simd::avx2::F>(&c, &vp))
+                    };
+                    assert_eq!(format!("{avx:?}"), format!("{got:?}"), "AVX2 lanes");
+                }
+                for (l, t) in tris.iter().enumerate() {
+                    let v = [0, 1, 2].map(|k| SetupVertex::original(t[k], k));
+                    let cl = classify_binned(v, &vp);
+                    let far = t.iter().any(|a| {
+                        let (dx, dy) = (a.x - t[0].x, a.y - t[0].y);
+                        dx.abs() >= SETUP_SMALL || dy.abs() >= SETUP_SMALL
+                    });
+                    let Some((got, zmin, bbox)) = got[l] else {
+                        assert!(far, "lane {l} of {t:?} not set up");
+                        scalar += 1;
+                        continue;
+                    };
+                    assert!(!far, "{t:?}");
+                    lanes += 1;
+                    let want = raster_setup(&cl, &vp, 0);
+                    // Bit for bit: `{:?}` tells -0.0 from 0.0 and prints every NaN alike.
+                    assert_eq!(format!("{got:?}"), format!("{want:?}"), "{t:?} {vp:?}");
+                    assert_eq!(bbox, cl.bbox);
+                    assert_eq!(zmin, want.zmin, "{t:?}");
+                }
+            }
+        }
+        assert!(
+            lanes > 50_000 && scalar > 5_000,
+            "{lanes} in lanes, {scalar} scalar"
+        );
     }
 
     #[test]
