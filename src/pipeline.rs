@@ -1622,7 +1622,8 @@ fn draw_bins<F: F8>(
 
 /// Fewest bin entries set up together ([`FrameTris::setup8`]); shorter runs are set up one by
 /// one. Of 2, 3 and 4, 4 ran the fewest instructions on suzanne and cornell_box_sphere
-/// (callgrind), whose tiles hold few entries each; 6 and 8, tried on an earlier form, more.
+/// (callgrind), whose tiles hold few entries each; 6 and 8 more (both measured on earlier forms
+/// of [`draw_entries`]).
 const BATCH_MIN: usize = 4;
 
 /// Sets up and draws entries `range` of chunk `ci`'s bin `bin`, in order, eight at a time where
@@ -1651,17 +1652,23 @@ fn draw_entries<F: F8>(
         for &ahead in bin.get(k + n..).unwrap_or_default().iter().take(n) {
             c.tris.prefetch(ci, ahead);
         }
-        let batch = (n >= BATCH_MIN).then(|| c.tris.setup8::<F>(refs));
-        for (l, &r) in refs.iter().enumerate() {
-            // One call site of `draw` for both kinds of set-up (with one per kind, suzanne ran
-            // 19.75 rather than 19.70 M instructions per frame).
-            let setup = match &batch {
-                Some(b) => c.tris.setup_in(ci, b, l, r, bound),
-                None => c.tris.setup_before(ci, r, bound),
-            };
-            match setup {
-                Some((t, id)) => draw.draw(raster, rect, &t, ci, id),
-                None => culled += 1,
+        // A loop per kind of set-up, each with its own `draw`: one loop choosing the set-up per
+        // entry ran more instructions (grid_100k 121.9 and, with the batch built in place,
+        // 123.6 M per frame, against 119.9).
+        if n >= BATCH_MIN {
+            let batch = c.tris.setup8::<F>(refs);
+            for (l, &r) in refs.iter().enumerate() {
+                match c.tris.setup_in(ci, &batch, l, r, bound) {
+                    Some((t, id)) => draw.draw(raster, rect, &t, ci, id),
+                    None => culled += 1,
+                }
+            }
+        } else {
+            for &r in refs {
+                match c.tris.setup_before(ci, r, bound) {
+                    Some((t, id)) => draw.draw(raster, rect, &t, ci, id),
+                    None => culled += 1,
+                }
             }
         }
         k += n;
