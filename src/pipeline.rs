@@ -936,7 +936,7 @@ impl Renderer {
 
         // Contiguous chunks of the input, in parallel; bins are read back in chunk order.
         let n = scene.triangles.len();
-        let target_chunks = (4 * threads).min(limits::MAX_CHUNKS);
+        let target_chunks = (CHUNKS_PER_THREAD * threads).min(limits::MAX_CHUNKS);
         // At least one chunk per thread, even for a small scene: the front end's time is
         // then shared, and the workers wake while it runs rather than when the tiles are
         // ready (2 threads, median of paired ratios against chunks of at least 4096 input
@@ -1094,6 +1094,14 @@ fn validate_cheap(scene: &Scene) -> Result<()> {
     }
     Ok(())
 }
+
+/// Front-end chunks per thread, for a scene large enough ([`MIN_CHUNK_INPUT`]). Each member
+/// works off its own chunks first, then takes the others' last ones; the chunks' costs differ
+/// (where the mesh is on screen), so the team ends its front end a chunk's time apart at worst.
+/// sphere_1m at 2 threads, medians of 8 frames: the two members finished 0.95–1.11 ms apart
+/// with 4 chunks per thread and 0.19–0.46 ms with 8 or 16, of a 10–16 ms front end; one thread
+/// ran 0.05% more instructions with 8 (sphere_100k).
+const CHUNKS_PER_THREAD: usize = 8;
 
 /// Input triangles per front-end chunk at the least, once the scene has that many per thread:
 /// each chunk costs a counting sort over every tile, and each tile a look at every chunk's bin.
