@@ -442,6 +442,14 @@ impl<F: F8> Lanes8<F> {
     }
 }
 
+/// The fill rule's bias of edges with deltas `(dx, dy)` in lanes, as [`edge`] gives it: 0 on a
+/// top or left edge, −1 (all bits) elsewhere.
+#[inline(always)]
+fn fill_bias<I: I8>(dx: I, dy: I) -> I {
+    let zero = I::splat(0);
+    !((dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero))
+}
+
 /// Corner values re-ordered as [`classify_binned`] does: corners 1 and 2 swapped in the
 /// `front` lanes, so that the area is positive.
 #[inline(always)]
@@ -495,9 +503,7 @@ pub(crate) fn classify8<F: F8>(
         for k in 0..3 {
             let (ax, ay, bx, by) = (vx[k], vy[k], vx[(k + 1) % 3], vy[(k + 1) % 3]);
             let (dx, dy) = (bx - ax, by - ay);
-            let top_left = (dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero);
-            // The fill rule's bias: 0 on a top or left edge, −1 (all bits) elsewhere.
-            let e = dx * (sy - ay) - dy * (sx - ax) + !top_left;
+            let e = dx * (sy - ay) - dy * (sx - ax) + fill_bias(dx, dy);
             let ex = (zero - dy * one) & wide;
             let ey = (dx * one) & high;
             let ok = |v: F::I| v.cmp_gt(i(-1));
@@ -592,12 +598,11 @@ pub(crate) fn setup8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> Setup8 {
     for k in 0..3 {
         let (ax, ay) = (x[k], y[k]);
         let (dx, dy) = (x[(k + 1) % 3] - ax, y[(k + 1) % 3] - ay);
-        let top_left = (dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero);
         edges[0][k] = (zero - dy).to_array();
         edges[1][k] = dx.to_array();
         edges[2][k] = (ox - ax).to_array();
         edges[3][k] = (oy - ay).to_array();
-        edges[4][k] = (!top_left).to_array();
+        edges[4][k] = fill_bias(dx, dy).to_array();
     }
     let [a, b, ox, oy, bias] = edges;
     // `Planes` in lanes.
