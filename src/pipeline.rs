@@ -1655,9 +1655,14 @@ fn draw_entries<F: F8>(
         let Some(refs) = bin.get(k..k + n) else {
             break;
         };
-        // The next entries' triangles and corners, while these are drawn: a tile's triangles
-        // lie scattered through the scene's arrays, and each would cost a cache miss.
-        for &ahead in bin.get(k + n..).unwrap_or_default().iter().take(n) {
+        // Later entries' triangles and corners, while these are drawn: a tile's triangles lie
+        // scattered through the scene's arrays, and each would cost a cache miss.
+        for &ahead in bin
+            .get(k + PREFETCH_AHEAD..)
+            .unwrap_or_default()
+            .iter()
+            .take(n)
+        {
             c.tris.prefetch(ci, ahead);
         }
         // A loop per kind of set-up, each with its own `draw`: one loop choosing the set-up per
@@ -1768,6 +1773,14 @@ impl DrawTri for DrawShaded<'_, '_> {
         });
     }
 }
+
+/// How many bin entries ahead of a group's first the tile loop starts prefetching, a group's
+/// worth. Prefetching the entries right after the group instead (one to three ahead in the
+/// short groups of a small scene) took spider to 1.07 of the time before the eight-lane set-up,
+/// and this distance to 1.00 (one thread, medians of 11 paired ratios, three builds); at 2
+/// threads this distance ran suzanne 0.91, cornell_box_sphere 0.95 and spider 1.02 of that
+/// form's time (medians of 9 paired ratios).
+const PREFETCH_AHEAD: usize = 4;
 
 /// Asks the CPU to start loading `len` bytes at `t` into the cache.
 #[inline(always)]
