@@ -667,7 +667,14 @@ impl Renderer {
         Team::of(&self.pool).run(jobs.saturating_sub(1), &|member| {
             let mut slot = workers.lock(member);
             while let Some(tiles) = queue.take(member, per_job) {
-                for tt in tiles {
+                // The next tile's target rows start loading while this tile works: an empty
+                // tile's background fill and a drawn tile's resolve are otherwise stores
+                // that each wait for their line.
+                let mut tiles = tiles.peekable();
+                while let Some(tt) = tiles.next() {
+                    if let Some(next) = tiles.peek() {
+                        next.prefetch();
+                    }
                     run_tile(Workers::worker(&mut slot, size), tt, &ctx);
                 }
             }
@@ -1453,6 +1460,10 @@ fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_
         }
         return;
     }
+    // The resolve writes these rows at the end; fetched now, they are in the cache by then
+    // (the worker loop fetched them during the previous tile unless this one is the first
+    // of its take).
+    tt.prefetch();
     if c.shifts.len() == 1 {
         if draw_tile::<F>(wk, c, tile, &rect, Some(&mut tt.color)) {
             resolve_depth(wk, &mut tt, c, None);
@@ -1782,23 +1793,29 @@ impl DrawTri for DrawShaded<'_, '_> {
 /// form's time (medians of 9 paired ratios).
 const PREFETCH_AHEAD: usize = 4;
 
-/// Asks the CPU to start loading `len` bytes at `t` into the cache.
+/// Asks the CPU to start loading the cache line that holds `p`.
 #[inline(always)]
-pub(crate) fn prefetch<T>(t: &T) {
+pub(crate) fn prefetch_ptr(p: *const u8) {
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch is only a hint; it never faults and reads nothing into the program,
-    // and the pointer comes from a live reference (the second line may lie past the object,
-    // which a prefetch also permits).
+    // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and reads
+    // nothing into the program.
     unsafe {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        let p = t as *const T as *const i8;
-        _mm_prefetch::<_MM_HINT_T0>(p);
-        if std::mem::size_of::<T>() > 64 {
-            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64));
-        }
+        _mm_prefetch::<_MM_HINT_T0>(p.cast());
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = t;
+    let _ = p;
+}
+
+/// Asks the CPU to start loading `*t` into the cache: its first line, and the second where
+/// it is larger than one (which may lie past the object; a prefetch permits that).
+#[inline(always)]
+pub(crate) fn prefetch<T>(t: &T) {
+    let p = (t as *const T).cast::<u8>();
+    prefetch_ptr(p);
+    if std::mem::size_of::<T>() > 64 {
+        prefetch_ptr(p.wrapping_add(64));
+    }
 }
 
 /// Forward shading of one fragment of a set-up triangle at tile-local `(x, y)`.

@@ -262,6 +262,25 @@ impl<'a, T> TileWindow<'a, T> {
         (y < self.height).then(|| self.row(y))
     }
 
+    /// Asks the CPU to start loading the window's rows into the cache.
+    #[inline(always)]
+    pub fn prefetch(&self) {
+        let bytes = self.width * std::mem::size_of::<T>();
+        if bytes == 0 {
+            return;
+        }
+        for y in 0..self.height {
+            // Pointer arithmetic only, no access.
+            let row = self.ptr.as_ptr().wrapping_add(y * self.stride) as *const u8;
+            // Addresses at most a line apart, from the first byte to the last: every line
+            // once or (the last) twice, with no per-row arithmetic on the alignment.
+            for off in (0..bytes).step_by(64) {
+                crate::pipeline::prefetch_ptr(row.wrapping_add(off));
+            }
+            crate::pipeline::prefetch_ptr(row.wrapping_add(bytes - 1));
+        }
+    }
+
     /// The rows, top to bottom.
     pub fn rows(&mut self) -> impl Iterator<Item = &mut [T]> + '_ {
         let (ptr, w, stride) = (self.ptr, self.width, self.stride);
@@ -281,6 +300,17 @@ pub struct TileTarget<'a> {
     pub color: TileWindow<'a, [u8; 4]>,
     /// Depth, if the target has depth.
     pub depth: Option<TileWindow<'a, f32>>,
+}
+
+impl TileTarget<'_> {
+    /// Asks the CPU to start loading the tile's colour and depth rows into the cache.
+    #[inline(always)]
+    pub fn prefetch(&self) {
+        self.color.prefetch();
+        if let Some(d) = &self.depth {
+            d.prefetch();
+        }
+    }
 }
 
 /// Tile `i`'s window of a `grid.width`-wide image starting at `base`.
