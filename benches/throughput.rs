@@ -1,5 +1,6 @@
 //! Throughput benchmarks (criterion): triangle and fill rate by triangle size, time per pipeline
-//! stage, thread scaling, tile sizes and point-light counts.
+//! stage, thread scaling, tile sizes and point-light counts, and the memory bandwidth that
+//! bounds the scaling of large frames.
 //!
 //! `cargo bench --bench throughput -- --quick`; select with a filter, e.g. `-- fillrate`.
 //! Models come from `../shared/models` (or `$TEGULA_MODELS`) when present, else from the
@@ -172,5 +173,34 @@ fn lights(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fillrate, stages, scaling, lights);
+/// Memory bandwidth at 1 and 2 threads: a triad over 64 MiB buffers per thread, far beyond
+/// the caches. A large frame's stages wait on memory in part, and that part can scale with
+/// threads no better than this does; read `scaling` against it.
+fn memory(c: &mut Criterion) {
+    let mut g = c.benchmark_group("memory");
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    const N: usize = 16 << 20;
+    let mut bufs: Vec<(Vec<f32>, Vec<f32>)> =
+        (0..2).map(|_| (vec![1.0; N], vec![1.0; N])).collect();
+    for threads in [1usize, 2] {
+        // Per element: x read, y read and written.
+        g.throughput(Throughput::Bytes((threads * N * 4 * 3) as u64));
+        g.bench_function(BenchmarkId::new("triad_threads", threads), |b| {
+            b.iter(|| {
+                std::thread::scope(|sc| {
+                    for (x, y) in bufs.iter_mut().take(threads) {
+                        sc.spawn(move || {
+                            for (y, x) in y.iter_mut().zip(x.iter()) {
+                                *y = 0.5 * *x + 0.5 * *y;
+                            }
+                        });
+                    }
+                })
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, fillrate, stages, scaling, lights, memory);
 criterion_main!(benches);
