@@ -506,13 +506,13 @@ impl<'a> FrameTris<'a> {
                 .get(chunk)
                 .and_then(|c| c.tris.get((r & !STORED) as usize))
             {
-                crate::pipeline::prefetch(t);
+                crate::simd::prefetch(t);
             }
         } else if let Some(t) = self.scene.triangles.get(r as usize) {
-            crate::pipeline::prefetch(t);
+            crate::simd::prefetch(t);
             for &i in t {
                 if let Some(v) = self.verts.screen.get(i as usize) {
-                    crate::pipeline::prefetch(v);
+                    crate::simd::prefetch(v);
                 }
             }
         }

@@ -1793,31 +1793,6 @@ impl DrawTri for DrawShaded<'_, '_> {
 /// form's time (medians of 9 paired ratios).
 const PREFETCH_AHEAD: usize = 4;
 
-/// Asks the CPU to start loading the cache line that holds `p`.
-#[inline(always)]
-pub(crate) fn prefetch_ptr(p: *const u8) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and reads
-    // nothing into the program.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>(p.cast());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = p;
-}
-
-/// Asks the CPU to start loading `*t` into the cache: its first line, and the second where
-/// it is larger than one (which may lie past the object; a prefetch permits that).
-#[inline(always)]
-pub(crate) fn prefetch<T>(t: &T) {
-    let p = (t as *const T).cast::<u8>();
-    prefetch_ptr(p);
-    if std::mem::size_of::<T>() > 64 {
-        prefetch_ptr(p.wrapping_add(64));
-    }
-}
-
 /// Forward shading of one fragment of a set-up triangle at tile-local `(x, y)`.
 #[inline]
 #[allow(clippy::too_many_arguments)]

@@ -11,9 +11,35 @@
 //! operation of the AVX2 types computes the same bits as its `wide` counterpart (the same
 //! IEEE operations, the same NaN and out-of-range rules), so the image does not depend on the
 //! CPU: the unit tests below check that lane by lane, and `tests/simd.rs` frame by frame.
+//! The software prefetch hints (`prefetch`, `prefetch_ptr`) live here too.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 use wide::{f32x8, i32x8, CmpEq, CmpGt, CmpLt};
+
+/// Asks the CPU to start loading the cache line that holds `p`.
+#[inline(always)]
+pub(crate) fn prefetch_ptr(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and reads
+    // nothing into the program.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(p.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
+/// Asks the CPU to start loading `*t` into the cache: its first line, and the second where
+/// it is larger than one (which may lie past the object; a prefetch permits that).
+#[inline(always)]
+pub(crate) fn prefetch<T>(t: &T) {
+    let p = (t as *const T).cast::<u8>();
+    prefetch_ptr(p);
+    if std::mem::size_of::<T>() > 64 {
+        prefetch_ptr(p.wrapping_add(64));
+    }
+}
 
 /// Eight `f32` lanes: the operations the tile kernels use, with `wide::f32x8`'s semantics.
 pub(crate) trait F8:

@@ -275,9 +275,9 @@ impl<'a, T> TileWindow<'a, T> {
             // Addresses at most a line apart, from the first byte to the last: every line
             // once or (the last) twice, with no per-row arithmetic on the alignment.
             for off in (0..bytes).step_by(64) {
-                crate::pipeline::prefetch_ptr(row.wrapping_add(off));
+                crate::simd::prefetch_ptr(row.wrapping_add(off));
             }
-            crate::pipeline::prefetch_ptr(row.wrapping_add(bytes - 1));
+            crate::simd::prefetch_ptr(row.wrapping_add(bytes - 1));
         }
     }
 
