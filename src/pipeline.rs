@@ -666,17 +666,19 @@ impl Renderer {
         let jobs = grid.count().div_ceil(per_job);
         Team::of(&self.pool).run(jobs.saturating_sub(1), &|member| {
             let mut slot = workers.lock(member);
-            while let Some(tiles) = queue.take(member, per_job) {
-                // The next tile's target rows start loading while this tile works: an empty
-                // tile's background fill and a drawn tile's resolve are otherwise stores
-                // that each wait for their line.
-                let mut tiles = tiles.peekable();
-                while let Some(tt) = tiles.next() {
-                    if let Some(next) = tiles.peek() {
-                        next.prefetch();
-                    }
-                    run_tile(Workers::worker(&mut slot, size), tt, &ctx);
+            // The next tile's target rows start loading while this tile works: an empty
+            // tile's background fill and a drawn tile's resolve are otherwise stores that
+            // each wait for their line. The next tile may be the first of the next take (a
+            // take is a single tile from 46-pixel tiles up), so that take is made one tile
+            // early.
+            let mut tiles = std::iter::from_fn(|| queue.take(member, per_job))
+                .flatten()
+                .peekable();
+            while let Some(tt) = tiles.next() {
+                if let Some(next) = tiles.peek() {
+                    next.prefetch();
                 }
+                run_tile(Workers::worker(&mut slot, size), tt, &ctx);
             }
         });
         stats.tile_time = t3.elapsed();
@@ -1461,8 +1463,8 @@ fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_
         return;
     }
     // The resolve writes these rows at the end; fetched now, they are in the cache by then
-    // (the worker loop fetched them during the previous tile unless this one is the first
-    // of its take).
+    // (the worker loop fetched them during the previous tile unless this is the worker's
+    // first).
     tt.prefetch();
     if c.shifts.len() == 1 {
         if draw_tile::<F>(wk, c, tile, &rect, Some(&mut tt.color)) {
