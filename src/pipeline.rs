@@ -670,10 +670,13 @@ impl Renderer {
             // tile's background fill and a drawn tile's resolve are otherwise stores that
             // each wait for their line. The next tile may be the first of the next take (a
             // take is a single tile from 46-pixel tiles up), so that take is made one tile
-            // early.
+            // early. Each tile's rows are fetched once: the first tile's before the loop.
             let mut tiles = std::iter::from_fn(|| queue.take(member, per_job))
                 .flatten()
                 .peekable();
+            if let Some(first) = tiles.peek() {
+                first.prefetch();
+            }
             while let Some(tt) = tiles.next() {
                 if let Some(next) = tiles.peek() {
                     next.prefetch();
@@ -1462,10 +1465,6 @@ fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_
         }
         return;
     }
-    // The resolve writes these rows at the end; fetched now, they are in the cache by then
-    // (the worker loop fetched them during the previous tile unless this is the worker's
-    // first).
-    tt.prefetch();
     if c.shifts.len() == 1 {
         if draw_tile::<F>(wk, c, tile, &rect, Some(&mut tt.color)) {
             resolve_depth(wk, &mut tt, c, None);
