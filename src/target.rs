@@ -265,19 +265,48 @@ impl<'a, T> TileWindow<'a, T> {
     /// Asks the CPU to start loading the window's rows into the cache.
     #[inline(always)]
     pub fn prefetch(&self) {
+        self.lines(crate::simd::prefetch_ptr);
+    }
+
+    /// Calls `hint` with an address in each cache line that holds a byte of the window's rows
+    /// (pointer arithmetic only: none is read), row by row, each row's lines in order. (One
+    /// line offset at a time down all the rows, with fewer instructions, ran the small scenes'
+    /// frames 7-13% slower: a tile's first rows, written first, were the last to be complete.)
+    #[inline(always)]
+    fn lines(&self, mut hint: impl FnMut(*const u8)) {
         let bytes = self.width * std::mem::size_of::<T>();
         if bytes == 0 {
             return;
         }
+        let base = self.ptr.as_ptr() as *const u8;
+        let stride = self.stride * std::mem::size_of::<T>();
+        if stride % 64 == 0 {
+            // Every row starts as far into a line as the first, so every row spans the same
+            // number of lines: one hint per line from an unrolled loop. The general form below
+            // spends more on its loop than on its hints (suzanne 21.1 against 19.7 M
+            // instructions a frame; a frame of empty tiles 1.03-1.22 times as long).
+            let skew = base as usize % 64;
+            let first = base.wrapping_sub(skew);
+            let h = self.height;
+            match (skew + bytes).div_ceil(64) {
+                1 => return line_rows::<1>(first, stride, h, hint),
+                2 => return line_rows::<2>(first, stride, h, hint),
+                3 => return line_rows::<3>(first, stride, h, hint),
+                4 => return line_rows::<4>(first, stride, h, hint),
+                5 => return line_rows::<5>(first, stride, h, hint),
+                8 => return line_rows::<8>(first, stride, h, hint),
+                9 => return line_rows::<9>(first, stride, h, hint),
+                _ => {}
+            }
+        }
         for y in 0..self.height {
-            // Pointer arithmetic only, no access.
-            let row = self.ptr.as_ptr().wrapping_add(y * self.stride) as *const u8;
+            let row = base.wrapping_add(y * stride);
             // Addresses at most a line apart, from the first byte to the last: every line
             // once or (the last) twice, with no per-row arithmetic on the alignment.
             for off in (0..bytes).step_by(64) {
-                crate::simd::prefetch_ptr(row.wrapping_add(off));
+                hint(row.wrapping_add(off));
             }
-            crate::simd::prefetch_ptr(row.wrapping_add(bytes - 1));
+            hint(row.wrapping_add(bytes - 1));
         }
     }
 
@@ -289,6 +318,23 @@ impl<'a, T> TileWindow<'a, T> {
         (0..self.height).map(move |y| unsafe {
             std::slice::from_raw_parts_mut(ptr.as_ptr().add(y * stride), w)
         })
+    }
+}
+
+/// Calls `hint` with `LINES` line addresses of each of `rows` rows `stride` bytes apart, the
+/// first line at `first`: [`TileWindow::lines`] where every row spans `LINES` lines.
+#[inline(always)]
+fn line_rows<const LINES: usize>(
+    first: *const u8,
+    stride: usize,
+    rows: usize,
+    mut hint: impl FnMut(*const u8),
+) {
+    for y in 0..rows {
+        let row = first.wrapping_add(y * stride);
+        for l in 0..LINES {
+            hint(row.wrapping_add(l * 64));
+        }
     }
 }
 
@@ -643,6 +689,56 @@ mod tests {
         let mut color = vec![[0u8; 4]; 16 * 16];
         let mut t = Target::new(16, 16, &mut color, None).unwrap();
         assert!(TileQueue::new(&mut t, &TileGrid::new(16, 16, 8), &mut []).is_err());
+    }
+
+    #[test]
+    fn prefetch_lines_are_the_lines_of_the_rows() {
+        // Colour and depth windows of several widths, at every offset of the buffer into a
+        // line, with strides that are and are not whole lines.
+        fn check<T: Copy>(fill: T, w: u32, h: u32, tile: u32, skew: usize) {
+            let n = (w * h) as usize;
+            let size = std::mem::size_of::<T>();
+            let mut buf = vec![fill; n + 64];
+            let off = buf.as_ptr().align_offset(64) + skew / size;
+            let grid = TileGrid::new(w, h, tile);
+            let base = buf[off..].as_mut_ptr();
+            for i in 0..grid.count() {
+                // SAFETY: `buf[off..]` holds at least `w * h` values, `grid` is its grid, and
+                // one window is live at a time.
+                let win = unsafe { window::<T>(base, &grid, i) };
+                let mut hinted = Vec::new();
+                win.lines(|p| hinted.push(p as usize / 64));
+                let mut want = Vec::new();
+                for y in 0..win.height() {
+                    let row = win.ptr.as_ptr() as usize + y * win.stride * size;
+                    want.extend(row / 64..=(row + win.width() * size - 1) / 64);
+                }
+                let once = hinted.len() == want.len();
+                hinted.dedup();
+                assert_eq!(hinted, want, "{w}x{h}/{tile} skew {skew} tile {i}");
+                if (w as usize * size) % 64 == 0 {
+                    assert!(
+                        once,
+                        "a line hinted twice: {w}x{h}/{tile} skew {skew} tile {i}"
+                    );
+                }
+            }
+        }
+        for skew in [0, 4, 16, 40, 60] {
+            for (w, h, tile) in [
+                (64, 9, 32),
+                (128, 5, 16),
+                (1920, 3, 64),
+                (100, 7, 24),
+                (37, 2, 8),
+                (96, 4, 24),
+                (96, 3, 40),
+            ] {
+                check([0u8; 4], w, h, tile, skew);
+                check(0.0f32, w, h, tile, skew);
+            }
+            check([0u8; 4], 1024, 2, 128, skew);
+        }
     }
 
     #[test]
