@@ -1455,13 +1455,9 @@ fn run_tile_v<F: F8>(wk: &mut TileWorker, mut tt: TileTarget<'_>, c: &TileCtx<'_
         .iter()
         .all(|ch| ch.bin(tile).is_empty() && ch.transparent_bin(tile).is_empty())
     {
-        for row in tt.color.rows() {
-            row.fill(c.params.background);
-        }
+        tt.color.fill(c.params.background);
         if let Some(depth) = tt.depth.as_mut() {
-            for row in depth.rows() {
-                row.fill(c.far);
-            }
+            depth.fill(c.far);
         }
         return;
     }

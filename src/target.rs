@@ -262,6 +262,44 @@ impl<'a, T> TileWindow<'a, T> {
         (y < self.height).then(|| self.row(y))
     }
 
+    /// Sets every pixel of the window to `v`. A window of a common tile width gets an
+    /// unrolled store per row: through `[T]::fill`, whose loop handles any length, a frame of
+    /// empty 32-pixel tiles ran twice the instructions.
+    #[inline(always)]
+    pub fn fill(&mut self, v: T)
+    where
+        T: Copy,
+    {
+        match self.width {
+            8 => self.fill_rows::<8>(v),
+            16 => self.fill_rows::<16>(v),
+            32 => self.fill_rows::<32>(v),
+            48 => self.fill_rows::<48>(v),
+            64 => self.fill_rows::<64>(v),
+            128 => self.fill_rows::<128>(v),
+            _ => {
+                for row in self.rows() {
+                    row.fill(v);
+                }
+            }
+        }
+    }
+
+    /// [`TileWindow::fill`] for a window `N` pixels wide.
+    #[inline(always)]
+    fn fill_rows<const N: usize>(&mut self, v: T)
+    where
+        T: Copy,
+    {
+        for row in self.rows() {
+            if let Ok(row) = <&mut [T; N]>::try_from(row) {
+                for p in row {
+                    *p = v;
+                }
+            }
+        }
+    }
+
     /// Asks the CPU to start loading the window's rows into the cache.
     #[inline(always)]
     pub fn prefetch(&self) {
@@ -689,6 +727,44 @@ mod tests {
         let mut color = vec![[0u8; 4]; 16 * 16];
         let mut t = Target::new(16, 16, &mut color, None).unwrap();
         assert!(TileQueue::new(&mut t, &TileGrid::new(16, 16, 8), &mut []).is_err());
+    }
+
+    #[test]
+    fn fill_sets_every_pixel_of_its_window_and_no_other() {
+        // Whole tiles of every unrolled width, and the image's partial edge tiles (the
+        // general loop).
+        for (w, h, tile) in [
+            (256, 130, 128),
+            (200, 100, 64),
+            (100, 50, 48),
+            (70, 40, 32),
+            (33, 17, 16),
+            (17, 9, 8),
+        ] {
+            let grid = TileGrid::new(w, h, tile);
+            let n = (w * h) as usize;
+            let mut color = vec![[0u8; 4]; n];
+            let mut depth = vec![0.0f32; n];
+            let mut t = Target::new(w, h, &mut color, Some(&mut depth)).unwrap();
+            for mut tt in split_target(&mut t, &grid).unwrap() {
+                let id = tt.index as u32 + 1;
+                tt.color.fill(id.to_le_bytes());
+                tt.depth.as_mut().unwrap().fill(id as f32);
+            }
+            for y in 0..h as usize {
+                for x in 0..w as usize {
+                    let tile = (y / tile as usize) * grid.tiles_x as usize + x / tile as usize;
+                    let i = y * w as usize + x;
+                    let want = tile as u32 + 1;
+                    assert_eq!(
+                        u32::from_le_bytes(color[i]),
+                        want,
+                        "{w}x{h}/{tile} ({x}, {y})"
+                    );
+                    assert_eq!(depth[i], want as f32, "{w}x{h}/{tile} ({x}, {y})");
+                }
+            }
+        }
     }
 
     #[test]
