@@ -308,8 +308,9 @@ impl<'a, T> TileWindow<'a, T> {
 
     /// Calls `hint` with an address in each cache line that holds a byte of the window's rows
     /// (pointer arithmetic only: none is read), row by row, each row's lines in order. (One
-    /// line offset at a time down all the rows, with fewer instructions, ran the small scenes'
-    /// frames 7-13% slower: a tile's first rows, written first, were the last to be complete.)
+    /// line offset at a time down all the rows, with as few instructions, ran suzanne's and
+    /// cube's frames 1.07-1.14 times as long: a tile's first rows, written first, were the last
+    /// to be complete.)
     #[inline(always)]
     fn lines(&self, mut hint: impl FnMut(*const u8)) {
         let bytes = self.width * std::mem::size_of::<T>();
@@ -326,6 +327,7 @@ impl<'a, T> TileWindow<'a, T> {
             let skew = base as usize % 64;
             let first = base.wrapping_sub(skew);
             let h = self.height;
+            // Tiles of 8 to 128 pixels, on a line boundary or not.
             match (skew + bytes).div_ceil(64) {
                 1 => return line_rows::<1>(first, stride, h, hint),
                 2 => return line_rows::<2>(first, stride, h, hint),
@@ -595,6 +597,12 @@ fn claim(
 mod tests {
     use super::*;
 
+    /// The row-major index of the tile that holds pixel `(x, y)`.
+    fn tile_at(grid: &TileGrid, x: usize, y: usize) -> usize {
+        let t = grid.tile as usize;
+        (y / t) * grid.tiles_x as usize + x / t
+    }
+
     #[test]
     fn windows_partition_the_target() {
         for (w, h, tile) in [
@@ -635,14 +643,13 @@ mod tests {
             drop(tiles);
             for y in 0..h as usize {
                 for x in 0..w as usize {
-                    let tile = (y / tile as usize) * grid.tiles_x as usize + x / tile as usize;
-                    let i = y * w as usize + x;
+                    let (i, at) = (y * w as usize + x, tile_at(&grid, x, y));
                     assert_eq!(
                         u32::from_le_bytes(color[i]),
-                        tile as u32 + 1,
+                        at as u32 + 1,
                         "{w}x{h}/{tile} ({x}, {y})"
                     );
-                    assert_eq!(depth[i], tile as f32);
+                    assert_eq!(depth[i], at as f32);
                 }
             }
         }
@@ -753,9 +760,7 @@ mod tests {
             }
             for y in 0..h as usize {
                 for x in 0..w as usize {
-                    let tile = (y / tile as usize) * grid.tiles_x as usize + x / tile as usize;
-                    let i = y * w as usize + x;
-                    let want = tile as u32 + 1;
+                    let (i, want) = (y * w as usize + x, tile_at(&grid, x, y) as u32 + 1);
                     assert_eq!(
                         u32::from_le_bytes(color[i]),
                         want,
