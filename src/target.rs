@@ -597,10 +597,11 @@ fn claim(
 mod tests {
     use super::*;
 
-    /// The row-major index of the tile that holds pixel `(x, y)`.
+    /// The row-major index of the tile that holds pixel `(x, y)`: the binner's own answer.
     fn tile_at(grid: &TileGrid, x: usize, y: usize) -> usize {
-        let t = grid.tile as usize;
-        (y / t) * grid.tiles_x as usize + x / t
+        let (x, y) = (x as i32, y as i32);
+        grid.single_tile([x, y, x, y])
+            .expect("a pixel lies in one tile") as usize
     }
 
     #[test]
