@@ -25,8 +25,7 @@ use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
     classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_triangle,
-    source_corners, Corners8, Rejected, SetupVertex, TriSetup, Verdict, FLAG_ALPHA_TEST,
-    FLAG_TRANSPARENT,
+    source_corners, Corners8, Rejected, SetupVertex, TriSetup, FLAG_ALPHA_TEST, FLAG_TRANSPARENT,
 };
 use crate::shade::{
     flat_direct, flat_frame, flat_values_to_target, shade_sample, shade_tile, shade_tile_to_target,
@@ -974,6 +973,9 @@ impl Renderer {
             grid,
             cull_back: self.opts.cull_back_faces,
             mat_flags: &mat_flags,
+            any_flags: mat_flags.iter().any(|&f| f != 0),
+            // One pass over a byte per vertex, against three loads per triangle.
+            any_outside: verts.outcode.iter().fold(0, |a, &o| a | o) != 0,
             eye: camera.eye,
             eye_rel_clip: m,
             drop_uncovered: drop_uncovered && vp.sample_margin == 0,
@@ -1125,6 +1127,10 @@ struct FrontParams<'a> {
     grid: TileGrid,
     cull_back: bool,
     mat_flags: &'a [u32],
+    /// Some material has flags (cut-out or transparent).
+    any_flags: bool,
+    /// Some vertex lies outside a clip plane, or is not finite (an outcode other than 0).
+    any_outside: bool,
     eye: glam::Vec3,
     eye_rel_clip: glam::Mat4,
     /// Drop opaque triangles of at most 2 × 2 pixels that cover no pixel centre
@@ -1224,7 +1230,8 @@ fn front_end_impl<F: F8>(
             continue;
         }
         // The batch's lanes that classify8 can decide: valid indices, every corner inside
-        // every plane, opaque without cut-outs (binned by reference).
+        // every plane, opaque without cut-outs (binned by reference). The last two tests only
+        // where the frame has a corner outside, or a material with flags.
         let mut corners = Corners8::default();
         let mut plain = 0u32;
         for l in 0..8 {
@@ -1233,8 +1240,8 @@ fn front_end_impl<F: F8>(
             if i0 >= nv || i1 >= nv || i2 >= nv {
                 continue;
             }
-            if v.outcode[i0] | v.outcode[i1] | v.outcode[i2] != 0
-                || fp.mat_flags[scene.material_of(src + l) as usize] != 0
+            if fp.any_outside && v.outcode[i0] | v.outcode[i1] | v.outcode[i2] != 0
+                || fp.any_flags && fp.mat_flags[scene.material_of(src + l) as usize] != 0
             {
                 continue;
             }
@@ -1244,29 +1251,35 @@ fn front_end_impl<F: F8>(
             plain |= 1 << l;
         }
         let (verdicts, bbox) = classify8::<F>(&corners, &fp.vp, fp.cull_back, fp.drop_uncovered);
-        for (l, &verdict) in verdicts.iter().enumerate() {
-            if plain >> l & 1 == 0 || verdict == Verdict::Large {
+        // The lanes classify8 decided are counted by their masks; the others take
+        // `front_one`, in submission order among the kept ones.
+        let fallback = (!plain | verdicts.large) & 0xff;
+        let keep = verdicts.keep & plain;
+        let count = |m: u32| u64::from((m & plain).count_ones());
+        f.st.input += count(!verdicts.large);
+        f.st.setup += u64::from(keep.count_ones());
+        f.st.uncovered += count(verdicts.uncovered);
+        f.st.degenerate += count(verdicts.degenerate);
+        f.st.backface += count(verdicts.backface);
+        f.st.no_samples += count(verdicts.no_samples);
+        f.st.nonfinite += count(verdicts.nonfinite);
+        let mut todo = keep | fallback;
+        while todo != 0 {
+            let l = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            if fallback >> l & 1 != 0 {
                 front_one::<F>(&mut f, chunk, scene, src + l, v, fp);
                 continue;
             }
-            f.st.input += 1;
-            match verdict {
-                Verdict::Keep => {
-                    f.st.setup += 1;
-                    let b = [bbox[0][l], bbox[1][l], bbox[2][l], bbox[3][l]];
-                    // The corners again, re-ordered by `classify_binned` (classify8 keeps no
-                    // re-ordered copy), only for a box spanning several tiles.
-                    let setup = || {
-                        let sv = source_corners(&v.screen, &scene.triangles[src + l])
-                            .expect("a plain lane's indices were checked");
-                        raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
-                    };
-                    bin_by_ref(chunk, fp, f.slack, src + l, b, setup);
-                }
-                Verdict::Uncovered => f.st.uncovered += 1,
-                Verdict::Rejected(e) => f.st.count(e),
-                Verdict::Large => {}
-            }
+            let b = [bbox[0][l], bbox[1][l], bbox[2][l], bbox[3][l]];
+            // The corners again, re-ordered by `classify_binned` (classify8 keeps no
+            // re-ordered copy), only for a box spanning several tiles.
+            let setup = || {
+                let sv = source_corners(&v.screen, &scene.triangles[src + l])
+                    .expect("a plain lane's indices were checked");
+                raster_setup(&classify_binned(sv, &fp.vp), &fp.vp, 0)
+            };
+            bin_by_ref(chunk, fp, f.slack, src + l, b, setup);
         }
         src += 8;
     }
@@ -2231,6 +2244,51 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// A frame with no corner outside a plane and no flagged material: the batch then skips
+    /// the outcode and material tests, and still bins what one at a time does.
+    #[test]
+    fn eight_at_a_time_needs_no_outcode_or_material_test_where_the_frame_has_none() {
+        let cam = Camera {
+            eye: Vec3::ZERO,
+            target: Vec3::new(0.0, 0.0, -1.0),
+            up: Vec3::Y,
+            fov_y_deg: 60.0,
+            near: 0.05,
+            far: 10.0,
+        };
+        let mut rng = Lcg::new(7);
+        let mut r = || rng.next_f32();
+        let (mut positions, mut triangles) = (Vec::new(), Vec::new());
+        for i in 0..2000u32 {
+            let c = Vec3::new(r() - 0.5, r() - 0.5, -2.0 - r());
+            let size = [0.0005, 0.003, 0.05, 0.0][i as usize % 4];
+            for _ in 0..3 {
+                positions.push(c + Vec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * size);
+            }
+            triangles.push([3 * i, 3 * i + 1, 3 * i + 2]);
+        }
+        let scene = Scene::from_triangles(positions, triangles).unwrap();
+        let mut r = Renderer::new(RenderOptions {
+            threads: 2,
+            ..RenderOptions::default()
+        })
+        .unwrap();
+        r.batch_front = false;
+        let one = binned(&mut r, &scene, &cam, true);
+        assert!(r.verts.outcode.iter().all(|&o| o == 0), "a corner lies outside");
+        r.batch_front = true;
+        let eight = binned(&mut r, &scene, &cam, true);
+        assert_eq!(eight, one);
+        let st = &one.3;
+        for (n, kind) in [
+            (st.setup, "set up"),
+            (st.uncovered, "uncovered"),
+            (st.degenerate, "degenerate"),
+        ] {
+            assert!(n > 0, "no triangle {kind}: {st:?}");
         }
     }
 }

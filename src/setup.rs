@@ -360,19 +360,26 @@ impl Corners8 {
     }
 }
 
-/// What [`classify8`] decided for one lane.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u8)]
-pub(crate) enum Verdict {
-    /// Passed [`classify`] (and, where asked, [`covers_a_centre`]): bin it with its box.
-    Keep,
-    /// Rejected as [`classify`] would reject it.
-    Rejected(Rejected),
-    /// Covers no pixel centre ([`covers_a_centre`]).
-    Uncovered,
+/// What [`classify8`] decided for eight triangles, lane `l` in bit `l` of each mask. Every lane
+/// of the eight is in exactly one mask: the first, in this order, whose test it fails, as the
+/// scalar [`classify`] checks them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Verdicts8 {
     /// A corner lies 2^13 sub-pixel units or more from corner 0 on some axis: not decided
     /// here (the scalar [`classify`] does it).
-    Large,
+    pub large: u32,
+    /// Rejected as [`Rejected::Degenerate`].
+    pub degenerate: u32,
+    /// Rejected as [`Rejected::BackFace`] (only where back faces are culled).
+    pub backface: u32,
+    /// Rejected as [`Rejected::NoSamples`].
+    pub no_samples: u32,
+    /// Rejected as [`Rejected::NonFinite`].
+    pub nonfinite: u32,
+    /// Covers no pixel centre ([`covers_a_centre`]).
+    pub uncovered: u32,
+    /// Passed [`classify`] (and, where asked, [`covers_a_centre`]): bin it with its box.
+    pub keep: u32,
 }
 
 /// Corner offsets below this many sub-pixel units keep [`classify8`]'s products within `i32`:
@@ -470,7 +477,7 @@ pub(crate) fn classify8<F: F8>(
     vp: &Viewport,
     cull_back: bool,
     drop_uncovered: bool,
-) -> ([Verdict; 8], [[i32; 8]; 4]) {
+) -> (Verdicts8, [[i32; 8]; 4]) {
     let i = F::I::splat;
     let zero = i(0);
     let Lanes8 {
@@ -523,25 +530,22 @@ pub(crate) fn classify8<F: F8>(
         uncovered.move_mask(),
     ];
     let [small, degenerate, front, empty, finite, uncovered] = masks;
-    let mut verdicts = [Verdict::Large; 8];
-    for (l, v) in verdicts.iter_mut().enumerate() {
-        let on = |m: u32| m >> l & 1 != 0;
-        *v = if !on(small) {
-            Verdict::Large
-        } else if on(degenerate) {
-            Verdict::Rejected(Rejected::Degenerate)
-        } else if cull_back && !on(front) {
-            Verdict::Rejected(Rejected::BackFace)
-        } else if on(empty) {
-            Verdict::Rejected(Rejected::NoSamples)
-        } else if !on(finite) {
-            Verdict::Rejected(Rejected::NonFinite)
-        } else if on(uncovered) {
-            Verdict::Uncovered
-        } else {
-            Verdict::Keep
-        };
-    }
+    // Each test takes its lanes out of those still undecided, as the scalar checks return.
+    let mut left = small & 0xff;
+    let mut take = |m: u32| {
+        let t = left & m;
+        left &= !m;
+        t
+    };
+    let verdicts = Verdicts8 {
+        large: !small & 0xff,
+        degenerate: take(degenerate),
+        backface: take(if cull_back { !front } else { 0 }),
+        no_samples: take(empty),
+        nonfinite: take(!finite),
+        uncovered: take(uncovered),
+        keep: left,
+    };
     (
         verdicts,
         [x0.to_array(), y0.to_array(), x1.to_array(), y1.to_array()],
