@@ -2278,7 +2278,10 @@ mod tests {
         .unwrap();
         r.batch_front = false;
         let one = binned(&mut r, &scene, &cam, true);
-        assert!(r.verts.outcode.iter().all(|&o| o == 0), "a corner lies outside");
+        assert!(
+            r.verts.outcode.iter().all(|&o| o == 0),
+            "a corner lies outside"
+        );
         r.batch_front = true;
         let eight = binned(&mut r, &scene, &cam, true);
         assert_eq!(eight, one);
