@@ -466,11 +466,12 @@ fn oriented<I: I8>(front: I, v: [I; 3]) -> [I; 3] {
 
 /// [`classify`] (and [`covers_a_centre`] where `drop_uncovered`) of eight triangles at once, in
 /// `i32` lanes: the same verdicts, checked in the same order, and the same pixel boxes, for
-/// every triangle whose corners lie within [`SMALL`] of its corner 0; larger ones answer
-/// [`Verdict::Large`]. Exact because those bounds keep every product and sum below 2^31: the
-/// area's `Δ·Δ`, and the edge values `Δ·(s − v)` at the box's centres, whose distance from a
-/// corner is below the triangle's extent (a non-empty box lies within the corners' box, with
-/// no multisampling margin where centres are tested). Lanes outside the bounds wrap, harmlessly.
+/// every triangle whose corners lie within [`SMALL`] of its corner 0; larger ones are
+/// answered `large` ([`Verdicts8`]). Exact because those bounds keep every product and sum
+/// below 2^31: the area's `Δ·Δ`, and the edge values `Δ·(s − v)` at the box's centres, whose
+/// distance from a corner is below the triangle's extent (a non-empty box lies within the
+/// corners' box, with no multisampling margin where centres are tested). Lanes outside the
+/// bounds wrap, harmlessly.
 #[inline(always)]
 pub(crate) fn classify8<F: F8>(
     c: &Corners8,
