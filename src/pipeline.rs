@@ -25,7 +25,8 @@ use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
     classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_triangle,
-    source_corners, Corners8, Rejected, SetupVertex, TriSetup, FLAG_ALPHA_TEST, FLAG_TRANSPARENT,
+    source_corners, Corners8, Rejected, SetupVertex, TriSetup, Verdicts8, FLAG_ALPHA_TEST,
+    FLAG_TRANSPARENT,
 };
 use crate::shade::{
     flat_direct, flat_frame, flat_values_to_target, shade_sample, shade_tile, shade_tile_to_target,
@@ -1254,16 +1255,8 @@ fn front_end_impl<F: F8>(
         // The lanes classify8 decided are counted by their masks; the others take
         // `front_one`, in submission order among the kept ones.
         let fallback = (!plain | verdicts.large) & 0xff;
-        let keep = verdicts.keep & plain;
-        let count = |m: u32| u64::from((m & plain).count_ones());
-        f.st.input += count(!verdicts.large);
-        f.st.setup += u64::from(keep.count_ones());
-        f.st.uncovered += count(verdicts.uncovered);
-        f.st.degenerate += count(verdicts.degenerate);
-        f.st.backface += count(verdicts.backface);
-        f.st.no_samples += count(verdicts.no_samples);
-        f.st.nonfinite += count(verdicts.nonfinite);
-        let mut todo = keep | fallback;
+        f.st.count8(&verdicts, plain);
+        let mut todo = (verdicts.keep & plain) | fallback;
         while todo != 0 {
             let l = todo.trailing_zeros() as usize;
             todo &= todo - 1;
@@ -1321,6 +1314,20 @@ impl FrontStats {
             Rejected::NoSamples => self.no_samples += 1,
             Rejected::NonFinite => self.nonfinite += 1,
         }
+    }
+
+    /// Counts the verdicts of `classify8` in the lanes `lanes` (the undecided ones, `large`,
+    /// are counted where `front_one` takes them).
+    #[inline(always)]
+    fn count8(&mut self, v: &Verdicts8, lanes: u32) {
+        let n = |m: u32| u64::from((m & lanes).count_ones());
+        self.input += n(!v.large);
+        self.setup += n(v.keep);
+        self.uncovered += n(v.uncovered);
+        self.degenerate += n(v.degenerate);
+        self.backface += n(v.backface);
+        self.no_samples += n(v.no_samples);
+        self.nonfinite += n(v.nonfinite);
     }
 }
 

@@ -363,7 +363,7 @@ impl Corners8 {
 /// What [`classify8`] decided for eight triangles, lane `l` in bit `l` of each mask. Every lane
 /// of the eight is in exactly one mask: the first, in this order, whose test it fails, as the
 /// scalar [`classify`] checks them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct Verdicts8 {
     /// A corner lies 2^13 sub-pixel units or more from corner 0 on some axis: not decided
     /// here (the scalar [`classify`] does it).
