@@ -174,6 +174,9 @@ pub struct ChunkBins {
     pub tris: Vec<TriSetup>,
     /// Stored set-up triangles, attribute part (same index).
     pub attrs: Vec<TriAttr>,
+    /// Stored set-up triangles, the transparent pass's sort key ([`crate::setup::depth_key`];
+    /// same index).
+    pub depth_keys: Vec<f32>,
     pairs: Vec<(u32, TriRef)>,
     start: Vec<u32>,
     list: Vec<TriRef>,
@@ -274,6 +277,7 @@ impl ChunkBins {
     pub fn clear(&mut self) {
         self.tris.clear();
         self.attrs.clear();
+        self.depth_keys.clear();
         self.pairs.clear();
         self.list.clear();
         self.start.clear();
@@ -291,6 +295,7 @@ impl ChunkBins {
         &mut self,
         t: TriSetup,
         a: TriAttr,
+        depth_key: f32,
         grid: &TileGrid,
         slack: i32,
         transparent: bool,
@@ -304,6 +309,7 @@ impl ChunkBins {
         if bin_tiles(pairs, t.bbox, Some(&t), grid, STORED | local, slack) {
             self.tris.push(t);
             self.attrs.push(a);
+            self.depth_keys.push(depth_key);
         }
     }
 
@@ -602,9 +608,9 @@ mod tests {
         // A thin diagonal sliver from the top-left to the bottom-right corner.
         let diag = px_tri(&vp, [(0.0, 0.0), (64.0, 63.0), (63.0, 64.0)]);
         let small = px_tri(&vp, [(1.0, 1.0), (5.0, 1.0), (1.0, 5.0)]);
-        c.push(small, TriAttr::default(), &grid, 0, false);
-        c.push(diag, TriAttr::default(), &grid, 0, false);
-        c.push(small, TriAttr::default(), &grid, 0, false);
+        c.push(small, TriAttr::default(), 0.0, &grid, 0, false);
+        c.push(diag, TriAttr::default(), 0.0, &grid, 0, false);
+        c.push(small, TriAttr::default(), 0.0, &grid, 0, false);
         c.finish(&grid);
         assert_eq!(c.bin(0), &[STORED, STORED | 1, STORED | 2]);
         // The diagonal touches the 4 diagonal tiles and their neighbours at most, never the

@@ -1076,7 +1076,6 @@ mod tests {
             b2,
             x_ref: 3.5,
             y_ref: -2.0,
-            depth_key: 1.0,
         }
     }
 

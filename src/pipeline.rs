@@ -24,7 +24,7 @@ use crate::raster::{
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
-    classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_triangle,
+    attr_setup, classify, classify8, classify_binned, covers_a_centre, depth_key, raster_setup,
     source_corners, Corners8, Rejected, SetupVertex, TriSetup, Verdicts8, FLAG_ALPHA_TEST,
     FLAG_TRANSPARENT,
 };
@@ -1381,16 +1381,18 @@ fn front_one<F: F8>(
         return;
     }
     let flags = fp.mat_flags[scene.material_of(src) as usize];
-    let emit =
-        |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| match setup_triangle(
-            sv, vp, cull_back, src as u32, flags,
-        ) {
-            Ok((ts, ta)) => {
-                st.setup += 1;
-                chunk.push(ts, ta, grid, slack, flags & FLAG_TRANSPARENT != 0)
-            }
-            Err(e) => st.count(e),
-        };
+    let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| match classify(
+        sv, vp, cull_back,
+    ) {
+        Ok(c) => {
+            st.setup += 1;
+            let ts = raster_setup(&c, vp, flags);
+            let ta = attr_setup(&c, &ts, src as u32);
+            let transparent = flags & FLAG_TRANSPARENT != 0;
+            chunk.push(ts, ta, depth_key(&c), grid, slack, transparent)
+        }
+        Err(e) => st.count(e),
+    };
     if o0 | o1 | o2 == 0 {
         if flags != 0 {
             // Cut-out and transparent triangles are stored set-up.
@@ -1890,7 +1892,7 @@ fn transparent_pass(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &Ti
         for &r in chunk.transparent_bin(tile) {
             let l = r & !STORED;
             wk.transparent
-                .push((chunk.attrs[l as usize].depth_key, ci as u32, l));
+                .push((chunk.depth_keys[l as usize], ci as u32, l));
         }
     }
     if wk.transparent.is_empty() {

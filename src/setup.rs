@@ -162,8 +162,6 @@ pub struct TriAttr {
     pub x_ref: f32,
     /// See [`TriAttr::x_ref`].
     pub y_ref: f32,
-    /// Sort key of the transparent pass: the mean view depth `w` of the three corners.
-    pub depth_key: f32,
 }
 
 impl TriAttr {
@@ -824,8 +822,17 @@ pub fn attr_setup(c: &Classified, t: &TriSetup, src: u32) -> TriAttr {
         b2: p.plane(v0.bary.z * w0, v1.bary.z * w1, v2.bary.z * w2),
         x_ref: t.x_ref,
         y_ref: t.y_ref,
-        depth_key: (1.0 / w0 + 1.0 / w1 + 1.0 / w2) / 3.0,
     }
+}
+
+/// Sort key of the transparent pass: the mean view depth `w` of the three corners. Apart from
+/// [`attr_setup`] because only stored triangles are sorted: the g-buffer's set-up of a triangle
+/// binned by reference ([`attr_from_corners`], once per visible triangle of a tile) would
+/// spend its four divisions for nothing.
+#[inline]
+pub fn depth_key(c: &Classified) -> f32 {
+    let [v0, v1, v2] = c.v;
+    (1.0 / v0.s.inv_w + 1.0 / v1.s.inv_w + 1.0 / v2.s.inv_w) / 3.0
 }
 
 /// [`attr_setup`] straight from the corners, for a triangle that already passed [`classify`]:
