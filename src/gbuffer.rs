@@ -441,20 +441,22 @@ pub(crate) trait NormalSink<F: F8> {
 /// does not vary goes to [`NormalSink::uniform`] for its runs of whole groups, so a shader can
 /// shade it once, not per pixel.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn normals_to<F: F8>(
     layout: GBufferLayout,
     rect: &TileRect,
     raster: &TileRaster,
     tris: &FrameTris<'_>,
     scene: &Scene,
+    cache: &mut NormalCache,
     sink: &mut impl NormalSink<F>,
 ) {
     debug_assert!(!layout.albedo && !layout.material);
     let s = raster.size();
     let gpr = s / crate::raster::LANES;
-    // Every triangle's set-up, flat ones too (a flat triangle's `TriData` is not smooth): the
-    // flat samples are `fill`'s shortcut for flat scenes, which the flat colours cover here.
-    let mut cache = AttrCache::default();
+    // Every triangle's set-up, flat ones too (a flat triangle's `NormalTri` is not smooth):
+    // the flat samples are `fill`'s shortcut for flat scenes, which the flat colours cover here.
+    cache.reset();
     let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
     let whole = rect.w as usize / crate::raster::LANES;
     let none = F::I::splat(NO_TRIANGLE as i32);
@@ -474,10 +476,9 @@ pub(crate) fn normals_to<F: F8>(
             let px0 = rect.x0 + (gx * 8) as i32;
             if same && gx < whole {
                 let run = run_length::<F>(&raster.vis, y * gpr, gx, whole, first);
-                if let Cached::Attr(a, d, np) = cache.get(first as u32, tris, scene, layout, false)
-                {
-                    if d.smooth {
-                        let lanes = NormalLanes::<F>::new(a, d, np, py);
+                if let Some(t) = cache.get(first as u32, tris, scene) {
+                    if t.smooth {
+                        let lanes = NormalLanes::<F>::of(t, py);
                         // The columns stepped by 8, as `GBuffer::write_run` steps them.
                         let mut px = columns8::<F>(px0);
                         for g in 0..run {
@@ -486,7 +487,7 @@ pub(crate) fn normals_to<F: F8>(
                             px = px + F::splat(8.0);
                         }
                     } else {
-                        let n = d.normals[0];
+                        let n = t.face;
                         let face = [F::splat(n.x), F::splat(n.y), F::splat(n.z)];
                         sink.uniform(y, gx, run, first as u32, face);
                     }
@@ -511,12 +512,12 @@ pub(crate) fn normals_to<F: F8>(
                 let id = ids[todo.trailing_zeros() as usize];
                 let lanes_of = group.cmp_eq(F::I::splat(id));
                 todo &= !lanes_of.move_mask();
-                let v = match cache.get(id as u32, tris, scene, layout, false) {
-                    Cached::Attr(a, d, np) => {
-                        let lanes = NormalLanes::<F>::new(a, d, np, py);
+                let v = match cache.get(id as u32, tris, scene) {
+                    Some(t) => {
+                        let lanes = NormalLanes::<F>::of(t, py);
                         lanes.unnormalized(lanes.fx(px0))
                     }
-                    _ => [zero; 3],
+                    None => [zero; 3],
                 };
                 let m = lanes_of.to_bits();
                 n = [
@@ -563,6 +564,37 @@ pub struct TriData<'a> {
     material: u32,
 }
 
+/// Triangle `src`'s three corner normals, and whether they differ (a smooth triangle, whose
+/// normal is interpolated).
+#[inline(always)]
+fn corner_normals(scene: &Scene, src: usize) -> ([Vec3; 3], bool) {
+    match &scene.normals {
+        // Three bitwise-equal corner normals: the interpolated normal is that one scaled,
+        // so the triangle takes the flat path (one normal, not interpolated per pixel),
+        // which is also the exact value where interpolation would round.
+        Normals::PerVertex(nv) => {
+            let t = scene.triangles[src];
+            let n = [nv[t[0] as usize], nv[t[1] as usize], nv[t[2] as usize]];
+            let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+            (n, bits(n[0]) != bits(n[1]) || bits(n[1]) != bits(n[2]))
+        }
+        Normals::PerTriangle(nf) => ([nf[src]; 3], false),
+    }
+}
+
+/// [`TriData::normal_planes`] of the corner normals `n`.
+#[inline(always)]
+fn normal_planes_of(n: [Vec3; 3], a: &TriAttr) -> NormalPlanes {
+    let (d1, d2) = (n[1] - n[0], n[2] - n[0]);
+    let f =
+        |k: usize, g: fn(&Plane) -> f32| (n[0][k] * g(&a.w) + d1[k] * g(&a.b1)) + d2[k] * g(&a.b2);
+    NormalPlanes(std::array::from_fn(|k| Plane {
+        c: f(k, |p| p.c),
+        dx: f(k, |p| p.dx),
+        dy: f(k, |p| p.dy),
+    }))
+}
+
 /// One triangle's [`TriData::normal_planes`]: x, y and z.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct NormalPlanes(pub [Plane; 3]);
@@ -573,17 +605,7 @@ impl<'a> TriData<'a> {
     pub fn new(scene: &'a Scene, layout: GBufferLayout, src: usize) -> TriData<'a> {
         let t = scene.triangles[src];
         let [i0, i1, i2] = [t[0] as usize, t[1] as usize, t[2] as usize];
-        let (normals, smooth) = match &scene.normals {
-            // Three bitwise-equal corner normals: the interpolated normal is that one scaled,
-            // so the triangle takes the flat path (one normal, not interpolated per pixel),
-            // which is also the exact value where interpolation would round.
-            Normals::PerVertex(nv) => {
-                let n = [nv[i0], nv[i1], nv[i2]];
-                let bits = |v: Vec3| v.to_array().map(f32::to_bits);
-                (n, bits(n[0]) != bits(n[1]) || bits(n[1]) != bits(n[2]))
-            }
-            Normals::PerTriangle(nf) => ([nf[src]; 3], false),
-        };
+        let (normals, smooth) = corner_normals(scene, src);
         let m = scene.material_of(src);
         let mat = &scene.materials[m as usize];
         let uv = match (layout.albedo, mat.diffuse_map, scene.texcoords.as_ref()) {
@@ -677,16 +699,7 @@ impl<'a> TriData<'a> {
     /// transparency_d_tr, spider).
     #[inline]
     pub fn normal_planes(&self, a: &TriAttr) -> NormalPlanes {
-        let n = self.normals;
-        let (d1, d2) = (n[1] - n[0], n[2] - n[0]);
-        let f = |k: usize, g: fn(&Plane) -> f32| {
-            (n[0][k] * g(&a.w) + d1[k] * g(&a.b1)) + d2[k] * g(&a.b2)
-        };
-        NormalPlanes(std::array::from_fn(|k| Plane {
-            c: f(k, |p| p.c),
-            dx: f(k, |p| p.dx),
-            dy: f(k, |p| p.dy),
-        }))
+        normal_planes_of(self.normals, a)
     }
 
     /// The unit normal (zero where degenerate) at offset `(fx, fy)` from the set-up's
@@ -850,15 +863,21 @@ struct NormalLanes<F: F8> {
 impl<F: F8> NormalLanes<F> {
     #[inline(always)]
     fn new(a: &TriAttr, d: &TriData<'_>, np: &NormalPlanes, py: i32) -> Self {
+        Self::of(&NormalTri::new(a, d.normals[0], d.smooth, *np), py)
+    }
+
+    /// Row `py` of a triangle's normal: its [`NormalTri`].
+    #[inline(always)]
+    fn of(t: &NormalTri, py: i32) -> Self {
         let splat = F::splat;
-        let fy = py as f32 - a.y_ref;
-        let [nx, ny, nz] = &np.0;
-        let n0 = d.normals[0];
+        let fy = py as f32 - t.y_ref;
+        let [nx, ny, nz] = &t.planes.0;
+        let n0 = t.face;
         NormalLanes {
-            x_ref: splat(a.x_ref),
+            x_ref: splat(t.x_ref),
             planes: [row_plane(nx, fy), row_plane(ny, fy), row_plane(nz, fy)],
             face: [splat(n0[0]), splat(n0[1]), splat(n0[2])],
-            smooth: d.smooth,
+            smooth: t.smooth,
         }
     }
 
@@ -976,6 +995,89 @@ fn span8(plane: &mut [f32], i: usize) -> Option<&mut [f32; 8]> {
     plane.get_mut(i..i + 8)?.try_into().ok()
 }
 
+/// What a layout of normals alone needs of one triangle ([`normals_to`]): the reference
+/// point, the normal planes, the face normal and whether it is smooth: 60 bytes against an
+/// [`AttrCache`] slot's 200, which also keeps the weight planes, material and texture data
+/// that the fused pass never reads, and gathers them on every miss (sphere_1m misses ~200 k
+/// times per frame there: nearly each pixel shows a triangle of its own).
+#[derive(Clone, Copy, Debug)]
+struct NormalTri {
+    /// The normal planes ([`TriData::normal_planes`]); unset (zero) where not `smooth`.
+    planes: NormalPlanes,
+    /// Corner 0's normal: the face normal where not `smooth`.
+    face: Vec3,
+    x_ref: f32,
+    y_ref: f32,
+    smooth: bool,
+}
+
+impl NormalTri {
+    /// Triangle `id`'s set-up; `None` for an id that names no triangle. Out of line: scalar
+    /// code, the same in every SIMD tier, that the tile loop calls once per triangle, so its
+    /// registers do not crowd the loop's.
+    #[inline(never)]
+    fn set_up(id: u32, tris: &FrameTris<'_>, scene: &Scene) -> Option<NormalTri> {
+        tris.attr(id).map(|a| {
+            let (n, smooth) = corner_normals(scene, a.src as usize);
+            let planes = if smooth {
+                normal_planes_of(n, &a)
+            } else {
+                NormalPlanes::default()
+            };
+            NormalTri::new(&a, n[0], smooth, planes)
+        })
+    }
+
+    #[inline(always)]
+    fn new(a: &TriAttr, face: Vec3, smooth: bool, planes: NormalPlanes) -> NormalTri {
+        NormalTri {
+            x_ref: a.x_ref,
+            y_ref: a.y_ref,
+            planes,
+            face,
+            smooth,
+        }
+    }
+}
+
+/// [`AttrCache`] for [`normals_to`]: the [`NormalTri`] of the triangles met last, direct
+/// mapped on the visibility id. A tile worker keeps one, so a tile resets only its ids.
+#[derive(Debug)]
+pub(crate) struct NormalCache {
+    /// The visibility id each slot holds ([`NO_TRIANGLE`]: none yet).
+    ids: Box<[u32; NORMAL_SLOTS]>,
+    tris: Box<[Option<NormalTri>; NORMAL_SLOTS]>,
+}
+
+impl Default for NormalCache {
+    fn default() -> Self {
+        NormalCache {
+            ids: Box::new([NO_TRIANGLE; NORMAL_SLOTS]),
+            tris: Box::new([None; NORMAL_SLOTS]),
+        }
+    }
+}
+
+impl NormalCache {
+    /// Forgets every slot (the ids name triangles of one frame and sample position).
+    #[inline(always)]
+    fn reset(&mut self) {
+        self.ids.fill(NO_TRIANGLE);
+    }
+
+    /// Triangle `id`'s [`NormalTri`], set up on a miss; `None` for an id that names no
+    /// triangle. The values are [`AttrCache::get`]'s (the same planes by the same operations).
+    #[inline(always)]
+    fn get(&mut self, id: u32, tris: &FrameTris<'_>, scene: &Scene) -> Option<&NormalTri> {
+        let k = id as usize & (NORMAL_SLOTS - 1);
+        if self.ids[k] != id {
+            self.ids[k] = id;
+            self.tris[k] = NormalTri::set_up(id, tris, scene);
+        }
+        self.tris[k].as_ref()
+    }
+}
+
 /// The attribute set-ups of the triangles [`GBuffer::fill`] met in this tile, direct-mapped
 /// by the low bits of the visibility id. A tile's row of pixels crosses several triangles and
 /// the next row crosses them again, so a cache of the last one or two would set each one up
@@ -993,6 +1095,10 @@ struct AttrCache<'a> {
 /// Slots of [`AttrCache`] (a power of two). 32 measured best of 8 to 64: fewer share slots
 /// on big meshes, more cost their set-up per tile on small scenes.
 const CACHE_SLOTS: usize = 32;
+
+/// Slots of [`NormalCache`] (a power of two). More than [`CACHE_SLOTS`]: a slot is a fifth
+/// the size, and the tile keeps the cache, so more slots cost no more per tile.
+const NORMAL_SLOTS: usize = 128;
 
 /// What [`AttrCache::get`] found for a triangle.
 enum Cached<'e, 'a> {

@@ -14,7 +14,7 @@ use crate::binning::{
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
-use crate::gbuffer::{GBuffer, GBufferLayout};
+use crate::gbuffer::{GBuffer, GBufferLayout, NormalCache};
 use crate::gbuffer::{NormalPlanes, TriData};
 use crate::limits;
 use crate::raster::{
@@ -446,6 +446,8 @@ struct TileWorker {
     depth_n: Vec<f32>,
     /// The tile's depth bounds (kept here, not set up per tile: its block array is 1 KB).
     bound: DepthBound,
+    /// The fused one-light pass's per-triangle set-up ([`OneLight::fill_and_shade`]).
+    normals: NormalCache,
 }
 
 impl TileWorker {
@@ -472,6 +474,7 @@ impl TileWorker {
             depth_sum: Vec::new(),
             depth_n: Vec::new(),
             bound: DepthBound::default(),
+            normals: NormalCache::default(),
         }
     }
 }
@@ -1589,7 +1592,8 @@ fn draw_tile<F: F8>(
                 // The normal is the shader's only input: shaded as it is interpolated, with
                 // no g-buffer in between.
                 if let Some(one) = OneLight::<F>::of(&c.params, c.layout) {
-                    one.fill_and_shade(c.layout, &rect, &wk.raster, c.tris, c.scene, rows);
+                    let cache = &mut wk.normals;
+                    one.fill_and_shade(c.layout, &rect, &wk.raster, c.tris, c.scene, cache, rows);
                     return true;
                 }
             }

@@ -13,7 +13,9 @@
 use crate::binning::FrameTris;
 use crate::binning::{TileGrid, TileRect};
 use crate::camera::Camera;
-use crate::gbuffer::{normalize_or_zero8, normals_to, GBuffer, GBufferLayout, NormalSink};
+use crate::gbuffer::{
+    normalize_or_zero8, normals_to, GBuffer, GBufferLayout, NormalCache, NormalSink,
+};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Material, Normals, Scene};
 use crate::simd::{F8, I8};
@@ -825,6 +827,7 @@ impl<F: F8> OneLight<F> {
     /// target rows, with no g-buffer: the bytes of [`GBuffer::fill`] then
     /// [`OneLight::groups`].
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn fill_and_shade(
         &self,
         layout: GBufferLayout,
@@ -832,6 +835,7 @@ impl<F: F8> OneLight<F> {
         raster: &TileRaster,
         tris: &FrameTris<'_>,
         scene: &Scene,
+        cache: &mut NormalCache,
         rows: &mut TileWindow<'_, [u8; 4]>,
     ) {
         if self.grey {
@@ -840,14 +844,14 @@ impl<F: F8> OneLight<F> {
                 rows,
                 colours: [(NO_TRIANGLE, [0; 4]); COLOUR_SLOTS],
             };
-            normals_to::<F>(layout, rect, raster, tris, scene, &mut sink);
+            normals_to::<F>(layout, rect, raster, tris, scene, cache, &mut sink);
         } else {
             let mut sink = OneLightSink::<F, false> {
                 one: self,
                 rows,
                 colours: [(NO_TRIANGLE, [0; 4]); COLOUR_SLOTS],
             };
-            normals_to::<F>(layout, rect, raster, tris, scene, &mut sink);
+            normals_to::<F>(layout, rect, raster, tris, scene, cache, &mut sink);
         }
     }
 

@@ -158,3 +158,39 @@ fn frames_do_not_depend_on_the_calling_thread() {
         );
     }
 }
+
+#[test]
+fn a_renderer_draws_each_frame_as_a_fresh_one_would() {
+    use tegula::{Encoding, Framebuffer, RenderOptions, Renderer};
+    // The tile workers keep buffers and per-triangle caches from frame to frame, keyed by ids
+    // that mean the same triangles in the next frame; a new camera moves every triangle's
+    // planes. Smooth normals and one light (the fused pass), then textures (the g-buffer).
+    for rel in ["suzanne/suzanne.obj", "spider/spider.obj"] {
+        let s = load_spec(&find_model(rel).expect("committed model"));
+        let a = spec_camera(&s);
+        let mut b = a;
+        b.eye = a.target + glam::Quat::from_rotation_y(0.7) * (a.eye - a.target);
+        let (w, h) = (240, 150);
+        let fresh = render(&s, &b, w, h, 1, 32);
+        let mut r = Renderer::new(RenderOptions {
+            threads: 1,
+            tile_size: Some(32),
+            encoding: Encoding::Linear,
+            ..RenderOptions::default()
+        })
+        .unwrap();
+        let mut fb = Framebuffer::new(w, h, true).unwrap();
+        r.render(&s, &a, &mut fb).unwrap();
+        let first = fb.color.clone();
+        r.render(&s, &b, &mut fb).unwrap();
+        assert!(
+            first != fb.color,
+            "{rel}: the cameras see different pictures"
+        );
+        assert!(
+            fb.color == fresh.color && fb.depth == fresh.depth,
+            "{rel}: {} pixels differ from a fresh renderer's",
+            differing_pixels(&fb, &fresh)
+        );
+    }
+}

@@ -446,11 +446,13 @@ fn knob_errors_against_the_reference_move_the_right_way() {
 
 #[test]
 fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
-    // A textured model, and flat-shaded ones with one and with several materials (emissive in
-    // the Cornell box): the lean layout shades flat triangles straight from the visibility
-    // buffer, one colour per triangle, the full one through the g-buffer, per pixel.
+    // A textured model, flat-shaded ones with one and with several materials (emissive in
+    // the Cornell box), and a smooth one: the lean layout shades flat triangles straight from
+    // the visibility buffer, one colour per triangle, and smooth ones in the fused one-light
+    // pass (no g-buffer), the full one through the g-buffer, per pixel.
     for (model, glow) in [
         ("spot/cow.obj", false),
+        ("suzanne/suzanne.obj", false),
         ("cube/cube.obj", false),
         ("cube/cube.obj", true),
         ("cornell_box/CornellBox-Original.obj", false),
