@@ -227,7 +227,10 @@ pub struct FrameStats {
     pub tiles: usize,
     /// Tile edge in pixels this frame used (see [`RenderOptions::tile_size`]).
     pub tile_size: u32,
-    /// G-buffer bytes per pixel of this frame's layout.
+    /// Bytes per pixel of the largest g-buffer a tile of the frame filled, depth and visibility
+    /// included ([`GBufferLayout::bytes_per_pixel`]); 8, depth and visibility alone, where no
+    /// tile filled one (flat colours from the visibility buffer, the fused one-light pass,
+    /// forward shading). The ray caster reports its layout's.
     pub gbuffer_bytes_per_pixel: usize,
     /// Point lights binned to tiles, summed over tiles.
     pub light_tile_pairs: u64,
@@ -514,7 +517,12 @@ struct TileCounters {
     transparent_ns: std::sync::atomic::AtomicU64,
     /// Opaque bin entries skipped before set-up, wholly behind their tile's depth bound.
     depth_culled: std::sync::atomic::AtomicU64,
+    /// The largest [`GBufferLayout::bytes_per_pixel`] a tile filled (0: none did).
+    gbuffer_bytes: std::sync::atomic::AtomicUsize,
 }
+
+/// Bytes per pixel of the depth and visibility buffers, which every drawn tile has.
+const DEPTH_AND_VISIBILITY: usize = 8;
 
 impl<'a> TileCtx<'a> {
     #[allow(clippy::too_many_arguments)]
@@ -641,7 +649,6 @@ impl Renderer {
         // threads (`Team`), rather than waiting for the pool to run it: no hand-over at the
         // frame's start and end, each of which costs a thread wake-up.
         let (grid, vp, n_chunks, mut stats) = self.front(scene, camera, w, h, true, colors)?;
-        stats.gbuffer_bytes_per_pixel = layout.bytes_per_pixel();
         let t2 = Instant::now();
         self.lights.prepare(scene, camera, &grid, opts.cull_lights);
         stats.light_tile_pairs = self.lights.pairs() as u64;
@@ -691,6 +698,11 @@ impl Renderer {
         let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
         stats.transparent_cpu_time = Duration::from_nanos(load(&counters.transparent_ns));
         stats.depth_culled = load(&counters.depth_culled);
+        stats.gbuffer_bytes_per_pixel = DEPTH_AND_VISIBILITY.max(
+            counters
+                .gbuffer_bytes
+                .load(std::sync::atomic::Ordering::Relaxed),
+        );
         Ok(stats)
     }
 
@@ -1599,6 +1611,10 @@ fn draw_tile<F: F8>(
             }
             wk.gbuf
                 .fill_v::<F>(c.layout, &rect, &wk.raster, c.tris, c.scene);
+            c.counters.gbuffer_bytes.fetch_max(
+                c.layout.bytes_per_pixel(),
+                std::sync::atomic::Ordering::Relaxed,
+            );
             if deferred_shade::<F>(wk, c, tile, target) {
                 return true;
             }

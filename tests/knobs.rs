@@ -481,3 +481,35 @@ fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
         assert!(sa.gbuffer_bytes_per_pixel < sb.gbuffer_bytes_per_pixel);
     }
 }
+
+#[test]
+fn gbuffer_bytes_count_what_the_tiles_filled() {
+    use tegula::gbuffer::GBufferLayout;
+    let s = load_spec(&find_model("suzanne/suzanne.obj").unwrap());
+    let c = spec_camera(&s);
+    let bytes = |s: &tegula::Scene, opts: RenderOptions| {
+        let mut r = Renderer::new(opts).unwrap();
+        let mut fb = Framebuffer::new(200, 120, false).unwrap();
+        r.render(s, &c, &mut fb).unwrap().gbuffer_bytes_per_pixel
+    };
+    // One directional light on smooth normals: the fused pass shades every tile straight from
+    // depth and visibility, filling no g-buffer.
+    assert_eq!(bytes(&s, base()), 8);
+    // Every channel forced: no tile can take the fused pass.
+    let full = RenderOptions {
+        full_gbuffer: true,
+        ..base()
+    };
+    assert_eq!(bytes(&s, full), GBufferLayout::full().bytes_per_pixel());
+    // A point light at the eye that reaches the model: normals and view depth, in a g-buffer.
+    let mut lit = s.clone();
+    lit.lights.points.push(tegula::PointLight {
+        position: c.eye,
+        color: Vec3::ONE,
+        intensity: 1.0,
+        radius: 1e3 * (c.eye - c.target).length(),
+    });
+    let layout = GBufferLayout::for_scene(&lit);
+    assert!(layout.view_depth && layout.bytes_per_pixel() > 8);
+    assert_eq!(bytes(&lit, base()), layout.bytes_per_pixel());
+}
