@@ -165,8 +165,11 @@ fn a_renderer_draws_each_frame_as_a_fresh_one_would() {
     // The tile workers keep buffers and per-triangle caches from frame to frame, keyed by ids
     // that mean the same triangles in the next frame; a new camera moves every triangle's
     // planes. Smooth normals and one light (the fused pass), then textures (the g-buffer).
-    for rel in ["suzanne/suzanne.obj", "spider/spider.obj"] {
-        let s = load_spec(&find_model(rel).expect("committed model"));
+    let p = find_model("spider/spider.obj").expect("committed model");
+    let textured = tegula::load_obj(&p, &tegula::LoadOptions::default())
+        .unwrap()
+        .scene;
+    for (rel, s) in [("spec", load_spec(&p)), ("textured", textured)] {
         let a = spec_camera(&s);
         let mut b = a;
         b.eye = a.target + glam::Quat::from_rotation_y(0.7) * (a.eye - a.target);

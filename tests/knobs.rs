@@ -452,7 +452,7 @@ fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
     // pass (no g-buffer), the full one through the g-buffer, per pixel.
     for (model, glow) in [
         ("spot/cow.obj", false),
-        ("suzanne/suzanne.obj", false),
+        ("spider/spider.obj", false),
         ("cube/cube.obj", false),
         ("cube/cube.obj", true),
         ("cornell_box/CornellBox-Original.obj", false),
@@ -485,7 +485,7 @@ fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
 #[test]
 fn gbuffer_bytes_count_what_the_tiles_filled() {
     use tegula::gbuffer::GBufferLayout;
-    let s = load_spec(&find_model("suzanne/suzanne.obj").unwrap());
+    let s = load_spec(&find_model("spider/spider.obj").unwrap());
     let c = spec_camera(&s);
     let bytes = |s: &tegula::Scene, opts: RenderOptions| {
         let mut r = Renderer::new(opts).unwrap();
