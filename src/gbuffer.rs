@@ -37,6 +37,10 @@ pub struct GBufferLayout {
     pub filter: Filter,
 }
 
+/// Bytes per pixel of the depth and visibility buffers, which every drawn tile has, g-buffer or
+/// not.
+pub const DEPTH_AND_VISIBILITY: usize = 4 + 4;
+
 impl GBufferLayout {
     /// The smallest layout that renders `scene` exactly.
     pub fn for_scene(scene: &Scene) -> GBufferLayout {
@@ -72,7 +76,7 @@ impl GBufferLayout {
 
     /// Bytes per pixel, depth and visibility included.
     pub fn bytes_per_pixel(&self) -> usize {
-        4 + 4
+        DEPTH_AND_VISIBILITY
             + 12
             + 12 * self.albedo as usize
             + 2 * self.material as usize

@@ -14,7 +14,7 @@ use crate::binning::{
 use crate::camera::Camera;
 use crate::clip::{clip_triangle, Polygon};
 use crate::error::{invalid, Error, Result};
-use crate::gbuffer::{GBuffer, GBufferLayout, NormalCache};
+use crate::gbuffer::{GBuffer, GBufferLayout, NormalCache, DEPTH_AND_VISIBILITY};
 use crate::gbuffer::{NormalPlanes, TriData};
 use crate::limits;
 use crate::raster::{
@@ -520,9 +520,6 @@ struct TileCounters {
     /// The largest [`GBufferLayout::bytes_per_pixel`] a tile filled (0: none did).
     gbuffer_bytes: std::sync::atomic::AtomicUsize,
 }
-
-/// Bytes per pixel of the depth and visibility buffers, which every drawn tile has.
-const DEPTH_AND_VISIBILITY: usize = 8;
 
 impl<'a> TileCtx<'a> {
     #[allow(clippy::too_many_arguments)]
