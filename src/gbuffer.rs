@@ -1100,8 +1100,9 @@ struct AttrCache<'a> {
 /// on big meshes, more cost their set-up per tile on small scenes.
 const CACHE_SLOTS: usize = 32;
 
-/// Slots of [`NormalCache`] (a power of two). More than [`CACHE_SLOTS`]: a slot is a fifth
-/// the size, and the tile keeps the cache, so more slots cost no more per tile.
+/// Slots of [`NormalCache`] (a power of two). More than [`CACHE_SLOTS`]: a slot is under a
+/// third the size, and the worker keeps the cache, so a tile resets only the ids (sphere_1m
+/// misses 209 k times per frame at 128 slots, 256 k at 32, 196 k at 4096).
 const NORMAL_SLOTS: usize = 128;
 
 /// What [`AttrCache::get`] found for a triangle.

@@ -24,7 +24,7 @@ use crate::raster::{
 use crate::raycast::Bvh;
 use crate::scene::Scene;
 use crate::setup::{
-    attr_setup, classify, classify8, classify_binned, covers_a_centre, depth_key, raster_setup,
+    classify, classify8, classify_binned, covers_a_centre, raster_setup, setup_stored,
     source_corners, Corners8, Rejected, SetupVertex, TriSetup, Verdicts8, FLAG_ALPHA_TEST,
     FLAG_TRANSPARENT,
 };
@@ -1393,15 +1393,12 @@ fn front_one<F: F8>(
         return;
     }
     let flags = fp.mat_flags[scene.material_of(src) as usize];
-    let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| match classify(
-        sv, vp, cull_back,
+    let emit = |sv: [SetupVertex; 3], st: &mut FrontStats, chunk: &mut ChunkBins| match setup_stored(
+        sv, vp, cull_back, src as u32, flags,
     ) {
-        Ok(c) => {
+        Ok((ts, ta, key)) => {
             st.setup += 1;
-            let ts = raster_setup(&c, vp, flags);
-            let ta = attr_setup(&c, &ts, src as u32);
-            let transparent = flags & FLAG_TRANSPARENT != 0;
-            chunk.push(ts, ta, depth_key(&c), grid, slack, transparent)
+            chunk.push(ts, ta, key, grid, slack, flags & FLAG_TRANSPARENT != 0)
         }
         Err(e) => st.count(e),
     };

@@ -876,10 +876,23 @@ pub fn setup_triangle(
     src: u32,
     flags: u32,
 ) -> Result<(TriSetup, TriAttr), Rejected> {
+    setup_stored(v, vp, cull_back, src, flags).map(|(t, a, _)| (t, a))
+}
+
+/// [`setup_triangle`] and the transparent pass's [`depth_key`]: the set-up of a triangle that
+/// the front end stores (clipped, cut-out or transparent).
+#[inline]
+pub fn setup_stored(
+    v: [SetupVertex; 3],
+    vp: &Viewport,
+    cull_back: bool,
+    src: u32,
+    flags: u32,
+) -> Result<(TriSetup, TriAttr, f32), Rejected> {
     let c = classify(v, vp, cull_back)?;
     let t = raster_setup(&c, vp, flags);
     let a = attr_setup(&c, &t, src);
-    Ok((t, a))
+    Ok((t, a, depth_key(&c)))
 }
 
 #[cfg(test)]
