@@ -457,8 +457,11 @@ impl<'a> FrameTris<'a> {
 
     /// Sets up the entries of `refs` (at most eight, the rest are ignored) that are binned by
     /// reference, together ([`setup8`]), for [`FrameTris::setup_in`] to hand out one by one.
+    /// Those that `bound` hides are left out before the rest of the set-up: the tile's bound
+    /// does not change while a batch is drawn, so each entry gets the answer
+    /// [`FrameTris::setup_before`] would give it.
     #[inline(always)]
-    pub(crate) fn setup8<F: F8>(&self, refs: &[TriRef]) -> Setup8 {
+    pub(crate) fn setup8<F: F8>(&self, refs: &[TriRef], bound: &impl Occlusion) -> Setup8 {
         let mut corners = Corners8::default();
         let mut set = 0u32;
         let screen = &self.verts.screen;
@@ -479,11 +482,14 @@ impl<'a> FrameTris<'a> {
                 set |= 1 << l;
             }
         }
-        setup8::<F>(&corners, set, &self.vp)
+        setup8::<F>(&corners, set, &self.vp, bound.near(), |_, zmin, bbox| {
+            bound.hides(zmin) || bound.hides_box(zmin, bbox)
+        })
     }
 
     /// What [`FrameTris::setup_before`] answers for entry `r`, lane `l` of the entries that
-    /// `batch` was made from: taken from the batch where it holds the set-up.
+    /// `batch` was made from (with the same bound): taken from the batch where it decided the
+    /// lane.
     #[inline(always)]
     pub(crate) fn setup_in(
         &self,
@@ -493,14 +499,10 @@ impl<'a> FrameTris<'a> {
         r: TriRef,
         bound: &impl Occlusion,
     ) -> Option<(TriSetup, u32)> {
-        if !batch.has(l) {
+        if !batch.handled(l) {
             return self.setup_before(chunk, r, bound);
         }
-        let (zmin, bbox) = batch.bounds(l);
-        if bound.hides(zmin) || bound.hides_box(zmin, bbox) {
-            return None;
-        }
-        Some((self.shift_setup(batch.lane(l)), r))
+        batch.lane(l).map(|t| (self.shift_setup(t), r))
     }
 
     /// Starts loading what [`FrameTris::setup`] of entry `r` will read.

@@ -1713,7 +1713,7 @@ fn draw_entries<F: F8>(
         // entry ran more instructions (grid_100k 121.9 and, with the batch built in place,
         // 123.6 M per frame, against 119.9).
         if n >= BATCH_MIN {
-            let batch = c.tris.setup8::<F>(refs);
+            let batch = c.tris.setup8::<F>(refs, bound);
             for (l, &r) in refs.iter().enumerate() {
                 match c.tris.setup_in(ci, &batch, l, r, bound) {
                     Some((t, id)) => draw.draw(raster, rect, &t, ci, id),

@@ -72,6 +72,8 @@ pub(crate) trait Occlusion {
     fn hides(&self, zmin: f32) -> bool;
     /// Hidden in the inclusive pixel box `bbox` (target pixels).
     fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool;
+    /// A depth below which nothing is hidden: a triangle nearer than it needs neither test.
+    fn near(&self) -> f32;
 }
 
 /// Knows nothing: every triangle is drawn (bin entries set up without a bound).
@@ -85,6 +87,10 @@ impl Occlusion for NothingHidden {
     #[inline(always)]
     fn hides_box(&self, _: f32, _: [i32; 4]) -> bool {
         false
+    }
+    #[inline(always)]
+    fn near(&self) -> f32 {
+        f32::INFINITY
     }
 }
 
@@ -127,6 +133,12 @@ impl Occlusion for DepthBound {
             return false;
         }
         zmin >= at(bx1, by0).max(at(bx0, by1)).max(at(bx1, by1))
+    }
+
+    /// The nearest of the blocks' farthest depths: `hides` and `hides_box` answer no below it.
+    #[inline(always)]
+    fn near(&self) -> f32 {
+        self.near
     }
 }
 

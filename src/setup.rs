@@ -562,8 +562,16 @@ pub(crate) fn classify8<F: F8>(
 /// the same `f32` operations in the same order (no fused multiply-add), and `SETUP_SMALL` keeps the
 /// area below `2^27`, so converting it from `i32` rounds as converting it from `i64` does.
 pub(crate) struct Setup8 {
-    /// Lanes set up here: those with corners, within [`SETUP_SMALL`].
-    small: u32,
+    /// Lanes decided here: those with corners, within [`SETUP_SMALL`].
+    handled: u32,
+    /// The handled lanes that the occlusion test left: those [`Setup8::lane`] holds.
+    live: u32,
+    /// The live lanes' set-up; `None` where no lane is live (it is not computed then).
+    lanes: Option<SetupLanes>,
+}
+
+/// [`Setup8`]'s per-lane values.
+struct SetupLanes {
     /// Front-facing lanes.
     front: u32,
     /// The flags every lane has: the depth format's and the sub-pixel bits.
@@ -578,8 +586,6 @@ pub(crate) struct Setup8 {
     bbox: [[i32; 8]; 4],
     /// The corners' depths, re-ordered as the set-up orders the corners.
     z: [[f32; 8]; 3],
-    /// The nearest corner's depth (for occlusion tests, which only compare it).
-    zmin: [f32; 8],
     zdx: [f32; 8],
     zdy: [f32; 8],
     x_ref: [f32; 8],
@@ -587,14 +593,44 @@ pub(crate) struct Setup8 {
 }
 
 /// See [`Setup8`]; `lanes` has a bit for each lane whose corners `c` holds (the others are
-/// garbage, and [`Setup8::has`] says no for them).
+/// garbage, and [`Setup8::handled`] says no for them). `hidden(l, zmin, bbox)` is asked for
+/// each handled lane whose nearest corner's depth `zmin` is not below `near`, with its pixel
+/// box, before the rest is set up: a tile's occlusion test, which hides half of a big closed
+/// mesh's entries, so that a batch it hides whole costs only its corners and boxes.
 #[inline(always)]
-pub(crate) fn setup8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> Setup8 {
+pub(crate) fn setup8<F: F8>(
+    c: &Corners8,
+    lanes: u32,
+    vp: &Viewport,
+    near: f32,
+    mut hidden: impl FnMut(usize, f32, [i32; 4]) -> bool,
+) -> Setup8 {
     let i = F::I::splat;
     let zero = i(0);
     let l = Lanes8::<F>::new(c, vp, SETUP_SMALL);
-    let (x, y) = (oriented(l.front, l.x), oriented(l.front, l.y));
     let z = oriented(l.front, [l.zw[0][0], l.zw[1][0], l.zw[2][0]]).map(I8::to_bits);
+    let handled = l.small.move_mask() & lanes;
+    let mut live = handled;
+    let zmin = z[0].min(z[1]).min(z[2]);
+    let mut todo = handled & !zmin.cmp_lt(F::splat(near)).to_bits().move_mask();
+    if todo != 0 {
+        let (zmin, bb) = (zmin.to_array(), l.bbox.map(I8::to_array));
+        while todo != 0 {
+            let k = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            if hidden(k, zmin[k], [bb[0][k], bb[1][k], bb[2][k], bb[3][k]]) {
+                live &= !(1 << k);
+            }
+        }
+    }
+    if live == 0 {
+        return Setup8 {
+            handled,
+            live,
+            lanes: None,
+        };
+    }
+    let (x, y) = (oriented(l.front, l.x), oriented(l.front, l.y));
     let (one, half) = (vp.one, vp.one / 2);
     let (ox, oy) = (i(half - vp.cx * one), i(half - vp.cy * one));
     let mut edges = [[[0i32; 8]; 3]; 5];
@@ -617,74 +653,68 @@ pub(crate) fn setup8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> Setup8 {
     let inv_area = F::splat(one as f32 * one as f32) / f(area);
     let (d1, d2) = (z[1] - z[0], z[2] - z[0]);
     Setup8 {
-        small: l.small.move_mask() & lanes,
-        front: l.front.move_mask(),
-        flags: if vp.depth.unorm_scale().is_some() {
-            FLAG_UNORM_DEPTH
-        } else {
-            0
-        } | (vp.bits << 24),
-        a,
-        b,
-        ox,
-        oy,
-        bias,
-        bbox: l.bbox.map(I8::to_array),
-        z: z.map(F8::to_array),
-        zmin: z[0].min(z[1]).min(z[2]).to_array(),
-        zdx: ((d1 * e2y - d2 * e1y) * inv_area).to_array(),
-        zdy: ((d2 * e1x - d1 * e2x) * inv_area).to_array(),
-        x_ref: (F::splat(vp.cx as f32) + f(x[0]) * inv_one - F::splat(0.5)).to_array(),
-        y_ref: (F::splat(vp.cy as f32) + f(y[0]) * inv_one - F::splat(0.5)).to_array(),
+        handled,
+        live,
+        lanes: Some(SetupLanes {
+            front: l.front.move_mask(),
+            flags: if vp.depth.unorm_scale().is_some() {
+                FLAG_UNORM_DEPTH
+            } else {
+                0
+            } | (vp.bits << 24),
+            a,
+            b,
+            ox,
+            oy,
+            bias,
+            bbox: l.bbox.map(I8::to_array),
+            z: z.map(F8::to_array),
+            zdx: ((d1 * e2y - d2 * e1y) * inv_area).to_array(),
+            zdy: ((d2 * e1x - d1 * e2x) * inv_area).to_array(),
+            x_ref: (F::splat(vp.cx as f32) + f(x[0]) * inv_one - F::splat(0.5)).to_array(),
+            y_ref: (F::splat(vp.cy as f32) + f(y[0]) * inv_one - F::splat(0.5)).to_array(),
+        }),
     }
 }
 
 impl Setup8 {
-    /// Whether lane `l` was set up here ([`Setup8::lane`] holds its set-up).
+    /// Whether lane `l` was decided here: set up ([`Setup8::lane`]) or hidden.
     #[inline(always)]
-    pub fn has(&self, l: usize) -> bool {
-        self.small >> l & 1 != 0
+    pub fn handled(&self, l: usize) -> bool {
+        self.handled >> l & 1 != 0
     }
 
-    /// Lane `l`'s nearest corner depth and pixel box: what an occlusion test looks at.
+    /// Lane `l`'s set-up, as `raster_setup(&classify_binned(..), vp, 0)` gives it; `None` for a
+    /// lane not [handled](Setup8::handled) here or hidden.
     #[inline(always)]
-    pub fn bounds(&self, l: usize) -> (f32, [i32; 4]) {
-        let bb = &self.bbox;
-        (self.zmin[l], [bb[0][l], bb[1][l], bb[2][l], bb[3][l]])
-    }
-
-    /// Lane `l`'s set-up, as `raster_setup(&classify_binned(..), vp, 0)` gives it; only for a
-    /// lane that [`Setup8::has`].
-    #[inline(always)]
-    pub fn lane(&self, l: usize) -> TriSetup {
+    pub fn lane(&self, l: usize) -> Option<TriSetup> {
+        if self.live >> l & 1 == 0 {
+            return None;
+        }
+        let s = self.lanes.as_ref()?;
         let k0 = |k: usize| {
-            self.b[k][l] as i64 * self.oy[k][l] as i64
-                + self.a[k][l] as i64 * self.ox[k][l] as i64
-                + self.bias[k][l] as i64
+            s.b[k][l] as i64 * s.oy[k][l] as i64
+                + s.a[k][l] as i64 * s.ox[k][l] as i64
+                + s.bias[k][l] as i64
         };
-        let z = [self.z[0][l], self.z[1][l], self.z[2][l]];
-        let bb = &self.bbox;
-        TriSetup {
-            a: [self.a[0][l], self.a[1][l], self.a[2][l]],
-            b: [self.b[0][l], self.b[1][l], self.b[2][l]],
+        let z = [s.z[0][l], s.z[1][l], s.z[2][l]];
+        let bb = &s.bbox;
+        Some(TriSetup {
+            a: [s.a[0][l], s.a[1][l], s.a[2][l]],
+            b: [s.b[0][l], s.b[1][l], s.b[2][l]],
             k0: [k0(0), k0(1), k0(2)],
             bbox: [bb[0][l], bb[1][l], bb[2][l], bb[3][l]],
             z: Plane {
                 c: z[0],
-                dx: self.zdx[l],
-                dy: self.zdy[l],
+                dx: s.zdx[l],
+                dy: s.zdy[l],
             },
             zmin: z[0].min(z[1]).min(z[2]),
             zmax: z[0].max(z[1]).max(z[2]),
-            x_ref: self.x_ref[l],
-            y_ref: self.y_ref[l],
-            flags: self.flags
-                | if self.front >> l & 1 != 0 {
-                    FLAG_FRONT
-                } else {
-                    0
-                },
-        }
+            x_ref: s.x_ref[l],
+            y_ref: s.y_ref[l],
+            flags: s.flags | if s.front >> l & 1 != 0 { FLAG_FRONT } else { 0 },
+        })
     }
 }
 
@@ -1042,15 +1072,52 @@ mod tests {
     }
 
     /// What `setup8` answers for lane `l`, through the public scalar set-up's shape: the lane's
-    /// set-up and occlusion bounds, or `None` where it leaves the lane to the scalar code.
+    /// set-up and the occlusion bounds it was asked about, or `None` where it leaves the lane to
+    /// the scalar code.
     fn lanes8<F: F8>(c: &Corners8, vp: &Viewport) -> [Option<(TriSetup, f32, [i32; 4])>; 8] {
-        let s = setup8::<F>(c, 0xff, vp);
+        let mut asked = [None; 8];
+        let s = setup8::<F>(c, 0xff, vp, f32::NEG_INFINITY, |l, zmin, bbox| {
+            asked[l] = Some((zmin, bbox));
+            false
+        });
         std::array::from_fn(|l| {
-            s.has(l).then(|| {
-                let (zmin, bbox) = s.bounds(l);
-                (s.lane(l), zmin, bbox)
-            })
+            assert_eq!(s.handled(l), asked[l].is_some(), "lane {l}");
+            let (zmin, bbox) = asked[l]?;
+            Some((s.lane(l).expect("a lane nothing hid"), zmin, bbox))
         })
+    }
+
+    #[test]
+    fn a_hidden_lane_is_not_set_up_and_the_others_are_unchanged() {
+        let vp = Viewport::new(64, 48);
+        let mut c = Corners8::default();
+        for l in 0..8 {
+            let x0 = (l as i32 * 5 - 20) * vp.one;
+            for (k, (dx, dy)) in [(0, 0), (3, 1), (1, 4)].into_iter().enumerate() {
+                let v = ScreenVertex {
+                    x: x0 + dx * vp.one,
+                    y: dy * vp.one - 3 * vp.one,
+                    z: 0.1 * (l + k) as f32,
+                    inv_w: 1.0,
+                };
+                c.set(k, l, &v);
+            }
+        }
+        let all = setup8::<wide::f32x8>(&c, 0xff, &vp, f32::NEG_INFINITY, |_, _, _| false);
+        let some = setup8::<wide::f32x8>(&c, 0xff, &vp, f32::NEG_INFINITY, |l, _, _| l % 3 == 1);
+        let none = setup8::<wide::f32x8>(&c, 0xff, &vp, f32::NEG_INFINITY, |_, _, _| true);
+        for l in 0..8 {
+            assert!(all.handled(l) && some.handled(l) && none.handled(l));
+            let want = all.lane(l).expect("nothing hidden");
+            let got = some.lane(l);
+            if l % 3 == 1 {
+                assert_eq!(got, None, "lane {l} was hidden");
+            } else {
+                assert_eq!(format!("{got:?}"), format!("{:?}", Some(want)), "lane {l}");
+            }
+            assert_eq!(none.lane(l), None);
+        }
+        assert!(none.lanes.is_none(), "a batch hidden whole sets nothing up");
     }
 
     #[test]
