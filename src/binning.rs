@@ -410,6 +410,18 @@ impl<'a> FrameTris<'a> {
         }
     }
 
+    /// A reference point of [`FrameTris::attr`]'s planes, `(x_ref, y_ref)`, moved to this
+    /// frame's sample position as `attr` moves it.
+    #[inline(always)]
+    pub(crate) fn shift_ref(&self, x_ref: f32, y_ref: f32) -> (f32, f32) {
+        let a = self.shift_attr(TriAttr {
+            x_ref,
+            y_ref,
+            ..TriAttr::default()
+        });
+        (a.x_ref, a.y_ref)
+    }
+
     /// Stored triangle `local` of chunk `chunk` (a transparent one, say): set-up and attributes.
     #[inline]
     pub fn stored(&self, chunk: usize, local: u32) -> Option<(TriSetup, TriAttr)> {

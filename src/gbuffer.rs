@@ -17,7 +17,7 @@
 use crate::binning::{FrameTris, TileRect};
 use crate::raster::{TileRaster, NO_TRIANGLE};
 use crate::scene::{Normals, Scene};
-use crate::setup::{Plane, TriAttr};
+use crate::setup::{attr_planes8, Corners8, Plane, TriAttr};
 use crate::shade::Sample;
 use crate::simd::{F8, I8};
 use crate::texture::{sample_bilinear, sample_mip, sample_nearest, Filter};
@@ -462,9 +462,44 @@ pub(crate) fn normals_to<F: F8>(
     // the flat samples are `fill`'s shortcut for flat scenes, which the flat colours cover here.
     cache.reset();
     let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
-    let whole = rect.w as usize / crate::raster::LANES;
     let none = F::I::splat(NO_TRIANGLE as i32);
-    for y in 0..rect.h as usize {
+    let h = rect.h as usize;
+    let mut y0 = 0;
+    while y0 < h {
+        // Rows up to a few batches' worth of triangles the cache lacks, set up together before
+        // they are shaded (a big mesh's tile shows a new triangle every few pixels).
+        let mut y1 = if cache.batch { y0 } else { h };
+        while y1 < h && cache.queued.len() < QUEUE_TARGET {
+            for g in &raster.vis[y1 * gpr..y1 * gpr + groups] {
+                cache.note_group::<F>(F::I::from_wide(*g));
+            }
+            y1 += 1;
+        }
+        cache.set_up_queued::<F>(tris, scene);
+        for y in y0..y1 {
+            normals_row(y, rect, raster, tris, scene, cache, sink, none);
+        }
+        y0 = y1;
+    }
+}
+
+/// [`normals_to`]'s row `y`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn normals_row<F: F8>(
+    y: usize,
+    rect: &TileRect,
+    raster: &TileRaster,
+    tris: &FrameTris<'_>,
+    scene: &Scene,
+    cache: &mut NormalCache,
+    sink: &mut impl NormalSink<F>,
+    none: F::I,
+) {
+    let gpr = raster.size() / crate::raster::LANES;
+    let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
+    let whole = rect.w as usize / crate::raster::LANES;
+    {
         let py = rect.y0 + y as i32;
         let mut gx = 0;
         while gx < groups {
@@ -1032,6 +1067,101 @@ impl NormalTri {
         })
     }
 
+    /// [`NormalTri::set_up`] of the triangles `ids` (at most eight), handed to `put(lane,
+    /// set-up)`: the same values, to the bit, set up together in lanes ([`attr_planes8`]) where
+    /// the triangles have per-vertex normals and fit the lanes, one by one where not (stored
+    /// triangles, large ones, flat normals). A lane costs about a third of a scalar set-up.
+    #[inline(always)]
+    fn set_up8<F: F8>(
+        ids: &[u32],
+        tris: &FrameTris<'_>,
+        scene: &Scene,
+        mut put: impl FnMut(usize, Option<NormalTri>),
+    ) {
+        let screen = &tris.verts.screen;
+        // As long as the screen vertices, so that their bounds checks are the normals' too.
+        let nv = match &scene.normals {
+            Normals::PerVertex(nv) => nv.get(..screen.len()),
+            Normals::PerTriangle(_) => None,
+        };
+        let Some(nv) = nv else {
+            for (l, &id) in ids.iter().enumerate() {
+                put(l, NormalTri::set_up(id, tris, scene));
+            }
+            return;
+        };
+        let mut corners = Corners8::default();
+        let mut n = [[0f32; 8]; 9];
+        let mut set = 0u32;
+        for (l, &id) in ids.iter().enumerate().take(8) {
+            // A stored triangle's id (`STORED` is the top bit, past any index) or a bad index
+            // leaves its lane unset, for the scalar set-up.
+            let Some(t) = scene.triangles.get(id as usize) else {
+                continue;
+            };
+            let [i0, i1, i2] = t.map(|i| i as usize);
+            if let (Some(a), Some(b), Some(c)) = (screen.get(i0), screen.get(i1), screen.get(i2)) {
+                let (na, nb, nc) = (nv[i0], nv[i1], nv[i2]);
+                corners.set(0, l, a);
+                corners.set(1, l, b);
+                corners.set(2, l, c);
+                for (k, v) in [na, nb, nc].iter().enumerate() {
+                    n[3 * k][l] = v.x;
+                    n[3 * k + 1][l] = v.y;
+                    n[3 * k + 2][l] = v.z;
+                }
+                set |= 1 << l;
+            }
+        }
+        let p = attr_planes8::<F>(&corners, set, &tris.vp);
+        // Loops, not `array::from_fn` or `fold`: their closures stayed calls, compiled without
+        // the caller's target features, and so were the lane operations inside them.
+        let mut flat = F::I::splat(-1);
+        let mut planes = [[[0f32; 8]; 3]; 3];
+        for k in 0..3 {
+            let (n0, n1, n2) = (F::new(n[k]), F::new(n[3 + k]), F::new(n[6 + k]));
+            // `corner_normals`' test: a corner normal that differs from another in any bit.
+            flat = flat & n0.to_bits().cmp_eq(n1.to_bits()) & n1.to_bits().cmp_eq(n2.to_bits());
+            // `normal_planes_of` in lanes: the same operations in the same order.
+            let (d1, d2) = (n1 - n0, n2 - n0);
+            for (j, out) in planes[k].iter_mut().enumerate() {
+                *out = ((n0 * p.w[j] + d1 * p.b1[j]) + d2 * p.b2[j]).to_array();
+            }
+        }
+        let smooth = !flat.move_mask();
+        let (x_ref, y_ref) = (p.x_ref.to_array(), p.y_ref.to_array());
+        for (l, &id) in ids.iter().enumerate().take(8) {
+            if p.live >> l & 1 == 0 {
+                put(l, NormalTri::set_up(id, tris, scene));
+                continue;
+            }
+            let smooth = smooth >> l & 1 != 0;
+            // Indexed in place: `planes.map` copied the whole array for each lane.
+            let p = &planes;
+            let plane = |k: usize| Plane {
+                c: p[k][0][l],
+                dx: p[k][1][l],
+                dy: p[k][2][l],
+            };
+            let planes = if smooth {
+                NormalPlanes([plane(0), plane(1), plane(2)])
+            } else {
+                NormalPlanes::default()
+            };
+            let (x_ref, y_ref) = tris.shift_ref(x_ref[l], y_ref[l]);
+            put(
+                l,
+                Some(NormalTri {
+                    planes,
+                    face: Vec3::new(n[0][l], n[1][l], n[2][l]),
+                    x_ref,
+                    y_ref,
+                    smooth,
+                }),
+            );
+        }
+    }
+
     #[inline(always)]
     fn new(a: &TriAttr, face: Vec3, smooth: bool, planes: NormalPlanes) -> NormalTri {
         NormalTri {
@@ -1051,6 +1181,11 @@ pub(crate) struct NormalCache {
     /// The visibility id each slot holds ([`NO_TRIANGLE`]: none yet).
     ids: Box<[u32; NORMAL_SLOTS]>,
     tris: Box<[Option<NormalTri>; NORMAL_SLOTS]>,
+    /// Ids whose slots [`NormalCache::note`] claimed, to be set up together.
+    queued: Vec<u32>,
+    /// Whether [`normals_to`] sets the tile's triangles up in batches ahead of shading
+    /// ([`NormalCache::batch_for`]) rather than one by one as it meets them.
+    batch: bool,
 }
 
 impl Default for NormalCache {
@@ -1058,6 +1193,8 @@ impl Default for NormalCache {
         NormalCache {
             ids: Box::new([NO_TRIANGLE; NORMAL_SLOTS]),
             tris: Box::new([None; NORMAL_SLOTS]),
+            queued: Vec::new(),
+            batch: false,
         }
     }
 }
@@ -1067,6 +1204,65 @@ impl NormalCache {
     #[inline(always)]
     fn reset(&mut self) {
         self.ids.fill(NO_TRIANGLE);
+    }
+
+    /// Chooses how the next tile's triangles are set up, from how many the tile drew in the
+    /// pixels of `rect`: in batches where they are small (the batches' scan of the tile costs
+    /// about what eight scalar set-ups save per group of eight pixels; one drawn triangle per
+    /// [`BATCH_PIXELS`] pixels or more), one by one otherwise.
+    #[inline(always)]
+    pub(crate) fn batch_for(&mut self, drawn: usize, rect: &TileRect) {
+        let pixels = rect.w.max(0) as usize * rect.h.max(0) as usize;
+        self.batch = drawn.saturating_mul(BATCH_PIXELS) >= pixels;
+    }
+
+    /// Claims `id`'s slot where it holds another triangle, queueing `id` for
+    /// [`NormalCache::set_up_queued`]. Two ids queued for one slot leave it to the later one,
+    /// whose set-up is also stored later: each slot's set-up is always that of its id, and
+    /// [`NormalCache::get`] sets up again what such a collision evicted.
+    #[inline(always)]
+    fn note(&mut self, id: u32) {
+        let k = id as usize & (NORMAL_SLOTS - 1);
+        if id != NO_TRIANGLE && self.ids[k] != id {
+            self.ids[k] = id;
+            self.queued.push(id);
+        }
+    }
+
+    /// [`NormalCache::note`] of each triangle the group of ids `group` shows.
+    #[inline(always)]
+    fn note_group<F: F8>(&mut self, group: F::I) {
+        let ids = group.to_array();
+        let first = ids[0];
+        if group.cmp_eq(F::I::splat(first)).all() {
+            self.note(first as u32);
+            return;
+        }
+        let mut todo = 0xffu32;
+        while todo != 0 {
+            let id = ids[todo.trailing_zeros() as usize];
+            todo &= !group.cmp_eq(F::I::splat(id)).move_mask();
+            self.note(id as u32);
+        }
+    }
+
+    /// Sets up the queued ids into their slots, eight at a time ([`NormalTri::set_up8`]).
+    #[inline(always)]
+    fn set_up_queued<F: F8>(&mut self, tris: &FrameTris<'_>, scene: &Scene) {
+        let slots = &mut self.tris;
+        for batch in self.queued.chunks(8) {
+            let mut put = |l: usize, t: Option<NormalTri>| {
+                slots[batch[l] as usize & (NORMAL_SLOTS - 1)] = t;
+            };
+            if batch.len() >= SET_UP8_MIN {
+                NormalTri::set_up8::<F>(batch, tris, scene, put);
+            } else {
+                for (l, &id) in batch.iter().enumerate() {
+                    put(l, NormalTri::set_up(id, tris, scene));
+                }
+            }
+        }
+        self.queued.clear();
     }
 
     /// Triangle `id`'s [`NormalTri`], set up on a miss; `None` for an id that names no
@@ -1103,7 +1299,17 @@ const CACHE_SLOTS: usize = 32;
 /// Slots of [`NormalCache`] (a power of two). More than [`CACHE_SLOTS`]: a slot is under a
 /// third the size, and the worker keeps the cache, so a tile resets only the ids (sphere_1m
 /// misses 209 k times per frame at 128 slots, 256 k at 32, 196 k at 4096).
-const NORMAL_SLOTS: usize = 128;
+const NORMAL_SLOTS: usize = 512;
+
+/// Pixels per drawn triangle at most where [`NormalCache::batch_for`] chooses batches.
+const BATCH_PIXELS: usize = 16;
+
+/// Triangles [`normals_to`] queues for set-up before it shades the rows that show them.
+const QUEUE_TARGET: usize = 24;
+
+/// Fewest queued triangles set up together in lanes ([`NormalTri::set_up8`]); fewer are set up
+/// one by one.
+const SET_UP8_MIN: usize = 3;
 
 /// What [`AttrCache::get`] found for a triangle.
 enum Cached<'e, 'a> {
@@ -1164,6 +1370,108 @@ mod tests {
     use super::*;
     use crate::scene::{Lights, Material, SceneBuilder};
     use crate::setup::Plane;
+
+    #[test]
+    fn normal_setups_in_lanes_equal_the_scalar_ones_to_the_bit() {
+        let mut seed = 0x853c_49e6_748f_ea9bu64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let vp = crate::vertex::Viewport::new(640, 360);
+        let mut b = SceneBuilder::new();
+        let nv = 300;
+        let mut screen = Vec::new();
+        for k in 0..nv {
+            // A few normals repeated (flat triangles, not smooth), the rest all different.
+            let n = if k % 7 == 0 {
+                Vec3::Y
+            } else {
+                Vec3::new(next() as f32, next() as f32, next() as f32).normalize()
+            };
+            b.vertex(Vec3::new(k as f32, 0.0, 0.0), Some(n), None);
+            // Corners near each other (lanes) and now and then far apart (scalar).
+            let spread = if k % 13 == 0 { 1 << 22 } else { 1 << 12 };
+            screen.push(crate::vertex::ScreenVertex {
+                x: (next() % spread) as i32 - spread as i32 / 2,
+                y: (next() % spread) as i32 - spread as i32 / 2,
+                z: (next() % 1000) as f32 / 999.0,
+                inv_w: 0.01 + (next() % 4096) as f32 / 97.0,
+            });
+        }
+        let m = b.material(Material::default());
+        for t in 0..400u32 {
+            let v = if t % 9 == 0 {
+                [0, 7, 14] // three equal normals
+            } else {
+                [0; 3].map(|_| (next() % nv as u64) as u32)
+            };
+            b.triangle(v, m);
+        }
+        let scene = b.build(Lights::scene_spec()).unwrap();
+        assert!(matches!(scene.normals, Normals::PerVertex(_)));
+        let verts = crate::vertex::Vertices {
+            outcode: vec![0; screen.len()],
+            screen,
+        };
+        for shift in [[0, 0], [37, -90]] {
+            let tris = FrameTris {
+                chunks: &[],
+                scene: &scene,
+                verts: &verts,
+                vp,
+                shift,
+            };
+            let (mut lanes, mut checked) = (0, 0);
+            for round in 0..200 {
+                let len = 1 + round % 8;
+                // Mostly triangles, some stored ids (none here) and ids past the scene.
+                let ids: Vec<u32> = (0..len)
+                    .map(|_| match next() % 16 {
+                        0 => crate::binning::STORED | 3,
+                        1 => 400 + (next() % 50) as u32,
+                        _ => (next() % 400) as u32,
+                    })
+                    .collect();
+                let mut got = [None; 8];
+                let mut seen = 0u32;
+                NormalTri::set_up8::<wide::f32x8>(&ids, &tris, &scene, |l, t| {
+                    got[l] = t;
+                    seen |= 1 << l;
+                });
+                assert_eq!(seen, (1 << len) - 1, "every lane handed out once");
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::has_avx2() {
+                    let mut avx = [None; 8];
+                    // SAFETY: `has_avx2()` returned true.
+                    unsafe {
+                        crate::simd::avx2::run(|| {
+                            NormalTri::set_up8::<crate::simd::avx2::F>(
+                                &ids,
+                                &tris,
+                                &scene,
+                                |l, t| avx[l] = t,
+                            )
+                        })
+                    };
+                    assert_eq!(format!("{avx:?}"), format!("{got:?}"), "AVX2 lanes");
+                }
+                for (l, &id) in ids.iter().enumerate() {
+                    let want = NormalTri::set_up(id, &tris, &scene);
+                    // Bit for bit: `{:?}` tells -0.0 from 0.0.
+                    assert_eq!(format!("{:?}", got[l]), format!("{want:?}"), "id {id}");
+                    checked += 1;
+                    lanes += want.is_some() as usize;
+                }
+            }
+            assert!(
+                checked > 800 && lanes > 500,
+                "{checked} checked, {lanes} set up"
+            );
+        }
+    }
 
     /// One textured triangle (texture `size`², uv corners `tc`).
     fn scene(size: u32, tc: [Vec2; 3]) -> Scene {

@@ -1593,12 +1593,13 @@ fn draw_tile<F: F8>(
                 colors: None,
                 lanes: std::marker::PhantomData,
             };
-            draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
+            let drawn = draw_bins::<F>(&mut wk.raster, &mut wk.bound, c, tile, &rect, &mut draw);
             if let Some(rows) = target.as_deref_mut().filter(|_| c.fuse) {
                 // The normal is the shader's only input: shaded as it is interpolated, with
                 // no g-buffer in between.
                 if let Some(one) = OneLight::<F>::of(&c.params, c.layout) {
                     let cache = &mut wk.normals;
+                    cache.batch_for(drawn, &rect);
                     one.fill_and_shade(c.layout, &rect, &wk.raster, c.tris, c.scene, cache, rows);
                     return true;
                 }
@@ -1631,7 +1632,8 @@ fn draw_tile<F: F8>(
 
 /// Sets up every opaque bin entry of `tile`, chunk by chunk in submission order, and hands it
 /// to `draw` with the tile's depth buffer, except the triangles that lie wholly behind the
-/// [`DepthBound`] (counted in the context's `depth_culled`).
+/// [`DepthBound`] (counted in the context's `depth_culled`). Returns how many it handed to
+/// `draw`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn draw_bins<F: F8>(
@@ -1641,15 +1643,17 @@ fn draw_bins<F: F8>(
     tile: usize,
     rect: &TileRect,
     draw: &mut impl DrawTri,
-) {
+) -> usize {
     let entries: usize = c.tris.chunks.iter().map(|ch| ch.bin(tile).len()).sum();
     if entries <= DepthBound::FIRST as usize {
         // Too few entries for a refresh: no bound would hide anything.
+        let mut culled = 0;
         for (ci, chunk) in c.tris.chunks.iter().enumerate() {
             let bin = chunk.bin(tile);
-            draw_entries::<F>(raster, rect, c, ci, bin, 0..bin.len(), &NothingHidden, draw);
+            culled +=
+                draw_entries::<F>(raster, rect, c, ci, bin, 0..bin.len(), &NothingHidden, draw);
         }
-        return;
+        return entries - culled as usize;
     }
     bound.reset(c.far, c.tris.vp.depth.unorm_scale().is_some(), rect);
     let mut culled = 0u64;
@@ -1670,6 +1674,7 @@ fn draw_bins<F: F8>(
             .depth_culled
             .fetch_add(culled, std::sync::atomic::Ordering::Relaxed);
     }
+    entries - culled as usize
 }
 
 /// Fewest bin entries set up together ([`FrameTris::setup8`]); shorter runs are set up one by

@@ -421,7 +421,16 @@ impl<F: F8> Lanes8<F> {
         let y = [q0[1], q1[1], q2[1]];
         let (d1x, d1y) = (x[1] - x[0], y[1] - y[0]);
         let (d2x, d2y) = (x[2] - x[0], y[2] - y[0]);
-        let within = |d: F::I| d.cmp_gt(i(-small)) & d.cmp_lt(i(small));
+        // Functions, not closures: a closure here stayed a call in one of the callers, without
+        // its target features.
+        #[inline(always)]
+        fn within<I: I8>(d: I, small: i32) -> I {
+            d.cmp_gt(I::splat(-small)) & d.cmp_lt(I::splat(small))
+        }
+        #[inline(always)]
+        fn ceil_shr<I: I8>(a: I, bits: u32) -> I {
+            I::splat(0) - (I::splat(0) - a).shr(bits)
+        }
         let area = d1x * d2y - d2x * d1y;
         // The pixel box, as in `classify_binned`.
         let (m, half) = (i(vp.sample_margin), i(vp.one / 2));
@@ -429,17 +438,19 @@ impl<F: F8> Lanes8<F> {
         let xmax = x[0].max(x[1]).max(x[2]) + m;
         let ymin = y[0].min(y[1]).min(y[2]) - m;
         let ymax = y[0].max(y[1]).max(y[2]) + m;
-        let ceil_shr = |a: F::I| zero - (zero - a).shr(vp.bits);
         Lanes8 {
             x,
             y,
             zw: [[q0[2], q0[3]], [q1[2], q1[3]], [q2[2], q2[3]]],
-            small: within(d1x) & within(d1y) & within(d2x) & within(d2y),
+            small: within(d1x, small)
+                & within(d1y, small)
+                & within(d2x, small)
+                & within(d2y, small),
             area,
             front: area.cmp_lt(zero),
             bbox: [
-                (i(vp.cx) + ceil_shr(xmin - half)).max(zero),
-                (i(vp.cy) + ceil_shr(ymin - half)).max(zero),
+                (i(vp.cx) + ceil_shr(xmin - half, vp.bits)).max(zero),
+                (i(vp.cy) + ceil_shr(ymin - half, vp.bits)).max(zero),
                 (i(vp.cx) + (xmax - half).shr(vp.bits)).min(i(vp.width as i32 - 1)),
                 (i(vp.cy) + (ymax - half).shr(vp.bits)).min(i(vp.height as i32 - 1)),
             ],
@@ -715,6 +726,71 @@ impl Setup8 {
             y_ref: s.y_ref[l],
             flags: s.flags | if s.front >> l & 1 != 0 { FLAG_FRONT } else { 0 },
         })
+    }
+}
+
+/// [`attr_from_corners`] of eight triangles at once, in lanes, for the fused pass's set-up of
+/// the triangles a tile shows (`gbuffer::NormalTri`): per lane the same planes and reference
+/// point, to the bit, for every triangle within [`SETUP_SMALL`] of its corner 0 with a non-zero
+/// area; the others are left to the scalar code. Exact for the reasons [`setup8`]'s planes are:
+/// the same `f32` operations in the same order, and an area that converts from `i32` as it
+/// does from `i64`. The source corners' one-hot weights are multiplied as the scalar code
+/// multiplies them (`0 · 1/w` included), so even their zeros' signs agree.
+pub(crate) struct AttrPlanes8<F: F8> {
+    /// Lanes set up here.
+    pub live: u32,
+    /// `1/w`: constant, x step, y step.
+    pub w: [F; 3],
+    /// `β1 / w`.
+    pub b1: [F; 3],
+    /// `β2 / w`.
+    pub b2: [F; 3],
+    /// Reference point (corner 0, relative to pixel centres), before any sample shift.
+    pub x_ref: F,
+    /// See [`AttrPlanes8::x_ref`].
+    pub y_ref: F,
+}
+
+/// See [`AttrPlanes8`]; `lanes` has a bit for each lane whose corners `c` holds.
+#[inline(always)]
+pub(crate) fn attr_planes8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> AttrPlanes8<F> {
+    let i = F::I::splat;
+    let zero = i(0);
+    let l = Lanes8::<F>::new(c, vp, SETUP_SMALL);
+    let live = (l.small & !l.area.cmp_eq(zero)).move_mask() & lanes;
+    let (x, y) = (oriented(l.front, l.x), oriented(l.front, l.y));
+    let w = oriented(l.front, [l.zw[0][1], l.zw[1][1], l.zw[2][1]]).map(I8::to_bits);
+    let one = vp.one;
+    let inv_one = F::splat(1.0 / one as f32);
+    let f = F::from_i32;
+    let (e1x, e1y) = (f(x[1] - x[0]) * inv_one, f(y[1] - y[0]) * inv_one);
+    let (e2x, e2y) = (f(x[2] - x[0]) * inv_one, f(y[2] - y[0]) * inv_one);
+    let area = l.front.blend(zero - l.area, l.area);
+    let inv_area = F::splat(one as f32 * one as f32) / f(area);
+    // A function, not a closure: the closure stayed a call, without the caller's target
+    // features.
+    #[inline(always)]
+    fn plane<F: F8>(f: [F; 3], e: [F; 5]) -> [F; 3] {
+        let [e1x, e1y, e2x, e2y, inv_area] = e;
+        let (d1, d2) = (f[1] - f[0], f[2] - f[0]);
+        [
+            f[0],
+            (d1 * e2y - d2 * e1y) * inv_area,
+            (d2 * e1x - d1 * e2x) * inv_area,
+        ]
+    }
+    let e = [e1x, e1y, e2x, e2y, inv_area];
+    // The weights of corners 1 and 2 after `oriented`: swapped in the front lanes.
+    let (fz, f1) = (F::splat(0.0), F::splat(1.0));
+    let front = l.front.to_bits();
+    let (y1, y2) = (front.blend(fz, f1), front.blend(f1, fz));
+    AttrPlanes8 {
+        live,
+        w: plane(w, e),
+        b1: plane([fz * w[0], y1 * w[1], y2 * w[2]], e),
+        b2: plane([fz * w[0], y2 * w[1], y1 * w[2]], e),
+        x_ref: F::splat(vp.cx as f32) + f(l.x[0]) * inv_one - F::splat(0.5),
+        y_ref: F::splat(vp.cy as f32) + f(l.y[0]) * inv_one - F::splat(0.5),
     }
 }
 
@@ -1197,6 +1273,108 @@ mod tests {
         assert!(
             lanes > 50_000 && scalar > 5_000,
             "{lanes} in lanes, {scalar} scalar"
+        );
+    }
+
+    /// `attr_planes8`'s lanes as `TriAttr`s (source `0`), or `None` where it leaves a lane to
+    /// the scalar code.
+    fn attr_lanes8<F: F8>(c: &Corners8, vp: &Viewport) -> [Option<TriAttr>; 8] {
+        let p = attr_planes8::<F>(c, 0xff, vp);
+        let a = |v: [F; 3]| v.map(F8::to_array);
+        let (w, b1, b2) = (a(p.w), a(p.b1), a(p.b2));
+        let (xr, yr) = (p.x_ref.to_array(), p.y_ref.to_array());
+        let plane = |v: &[[f32; 8]; 3], l: usize| Plane {
+            c: v[0][l],
+            dx: v[1][l],
+            dy: v[2][l],
+        };
+        std::array::from_fn(|l| {
+            (p.live >> l & 1 != 0).then(|| TriAttr {
+                src: 0,
+                w: plane(&w, l),
+                b1: plane(&b1, l),
+                b2: plane(&b2, l),
+                x_ref: xr[l],
+                y_ref: yr[l],
+            })
+        })
+    }
+
+    #[test]
+    fn eight_lane_attribute_planes_equal_the_scalar_ones_to_the_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (mut lanes, mut scalar, mut flat) = (0, 0, 0);
+        for (w, h, bits) in [(1920, 1080, 8), (301, 187, 4), (64, 48, 6)] {
+            let vp = Viewport::with_subpixel_bits(w, h, bits);
+            let one = vp.one as i64;
+            for round in 0..3000 {
+                let mut c = Corners8::default();
+                let mut tris = [[ScreenVertex::default(); 3]; 8];
+                for (l, t) in tris.iter_mut().enumerate() {
+                    let extent = one << (next() % 10) as i64;
+                    let band = (crate::limits::GUARD_BAND_PX as i64 - 300) * one;
+                    let (ox, oy) = match round % 3 {
+                        0 => (0, 0),
+                        _ => ((next() as i64 % band), (next() as i64 % band)),
+                    };
+                    for k in 0..3 {
+                        // Collinear corners in one lane: zero area.
+                        let (x, y) = if l == 7 && k == 2 {
+                            let (a, b) = (t[0], t[1]);
+                            (2 * b.x as i64 - a.x as i64, 2 * b.y as i64 - a.y as i64)
+                        } else {
+                            (ox + next() as i64 % extent, oy + next() as i64 % extent)
+                        };
+                        let v = &mut t[k];
+                        *v = ScreenVertex {
+                            x: x as i32,
+                            y: y as i32,
+                            z: (next() % 1000) as f32 / 999.0,
+                            inv_w: 0.01 + (next() % 4096) as f32 / 97.0,
+                        };
+                        c.set(k, l, v);
+                    }
+                }
+                let got = attr_lanes8::<wide::f32x8>(&c, &vp);
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::has_avx2() {
+                    // SAFETY: `has_avx2()` returned true.
+                    let avx = unsafe {
+                        crate::simd::avx2::run(|| attr_lanes8::<crate::simd::avx2::F>(&c, &vp))
+                    };
+                    assert_eq!(format!("{avx:?}"), format!("{got:?}"), "AVX2 lanes");
+                }
+                for (l, t) in tris.iter().enumerate() {
+                    let v = [0, 1, 2].map(|k| SetupVertex::original(t[k], k));
+                    let want = attr_from_corners(v, &vp, 0);
+                    let far = t.iter().any(|a| {
+                        let (dx, dy) = (a.x - t[0].x, a.y - t[0].y);
+                        dx.abs() >= SETUP_SMALL || dy.abs() >= SETUP_SMALL
+                    });
+                    match got[l] {
+                        Some(a) => {
+                            lanes += 1;
+                            // Bit for bit: `{:?}` tells -0.0 from 0.0.
+                            assert_eq!(format!("{:?}", Some(a)), format!("{want:?}"), "{t:?}");
+                        }
+                        None if want.is_none() => flat += 1,
+                        None => {
+                            assert!(far, "lane {l} of {t:?} left to the scalar code");
+                            scalar += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            lanes > 40_000 && scalar > 5_000 && flat > 1_000,
+            "{lanes} in lanes, {scalar} scalar, {flat} without area"
         );
     }
 
