@@ -499,75 +499,73 @@ fn normals_row<F: F8>(
     let gpr = raster.size() / crate::raster::LANES;
     let groups = (rect.w as usize).div_ceil(crate::raster::LANES);
     let whole = rect.w as usize / crate::raster::LANES;
-    {
-        let py = rect.y0 + y as i32;
-        let mut gx = 0;
-        while gx < groups {
-            let group = F::I::from_wide(raster.vis[y * gpr + gx]);
-            let ids = group.to_array();
-            let first = ids[0];
-            let same = group.cmp_eq(F::I::splat(first)).all();
-            if same && first == NO_TRIANGLE as i32 {
-                sink.background(y, gx);
-                gx += 1;
-                continue;
-            }
-            let px0 = rect.x0 + (gx * 8) as i32;
-            if same && gx < whole {
-                let run = run_length::<F>(&raster.vis, y * gpr, gx, whole, first);
-                if let Some(t) = cache.get(first as u32, tris, scene) {
-                    if t.smooth {
-                        let lanes = NormalLanes::<F>::of(t, py);
-                        // The columns stepped by 8, as `GBuffer::write_run` steps them.
-                        let mut px = columns8::<F>(px0);
-                        for g in 0..run {
-                            let n = normalize_or_zero8(lanes.eval(px - lanes.x_ref));
-                            sink.group(y, gx + g, n, F::I::splat(-1));
-                            px = px + F::splat(8.0);
-                        }
-                    } else {
-                        let n = t.face;
-                        let face = [F::splat(n.x), F::splat(n.y), F::splat(n.z)];
-                        sink.uniform(y, gx, run, first as u32, face);
+    let py = rect.y0 + y as i32;
+    let mut gx = 0;
+    while gx < groups {
+        let group = F::I::from_wide(raster.vis[y * gpr + gx]);
+        let ids = group.to_array();
+        let first = ids[0];
+        let same = group.cmp_eq(F::I::splat(first)).all();
+        if same && first == NO_TRIANGLE as i32 {
+            sink.background(y, gx);
+            gx += 1;
+            continue;
+        }
+        let px0 = rect.x0 + (gx * 8) as i32;
+        if same && gx < whole {
+            let run = run_length::<F>(&raster.vis, y * gpr, gx, whole, first);
+            if let Some(t) = cache.get(first as u32, tris, scene) {
+                if t.smooth {
+                    let lanes = NormalLanes::<F>::of(t, py);
+                    // The columns stepped by 8, as `GBuffer::write_run` steps them.
+                    let mut px = columns8::<F>(px0);
+                    for g in 0..run {
+                        let n = normalize_or_zero8(lanes.eval(px - lanes.x_ref));
+                        sink.group(y, gx + g, n, F::I::splat(-1));
+                        px = px + F::splat(8.0);
                     }
                 } else {
-                    // An id that names no triangle (never in a visibility buffer).
-                    for g in 0..run {
-                        sink.background(y, gx + g);
-                    }
+                    let n = t.face;
+                    let face = [F::splat(n.x), F::splat(n.y), F::splat(n.z)];
+                    sink.uniform(y, gx, run, first as u32, face);
                 }
-                gx += run;
-                continue;
+            } else {
+                // An id that names no triangle (never in a visibility buffer).
+                for g in 0..run {
+                    sink.background(y, gx + g);
+                }
             }
-            // Several triangles (or some background, or the image's right edge): each
-            // triangle's lanes computed 8 wide and merged before the normalization, which
-            // works lane by lane, so one normalization serves all of the group's triangles.
-            let covered = !group.cmp_eq(none);
-            let on_image = (rect.w as usize - gx * 8).min(8);
-            let mut todo = covered.move_mask() & ((1u32 << on_image) - 1);
-            let zero = F::splat(0.0);
-            let mut n = [zero; 3];
-            while todo != 0 {
-                let id = ids[todo.trailing_zeros() as usize];
-                let lanes_of = group.cmp_eq(F::I::splat(id));
-                todo &= !lanes_of.move_mask();
-                let v = match cache.get(id as u32, tris, scene) {
-                    Some(t) => {
-                        let lanes = NormalLanes::<F>::of(t, py);
-                        lanes.unnormalized(lanes.fx(px0))
-                    }
-                    None => [zero; 3],
-                };
-                let m = lanes_of.to_bits();
-                n = [
-                    m.blend(v[0], n[0]),
-                    m.blend(v[1], n[1]),
-                    m.blend(v[2], n[2]),
-                ];
-            }
-            sink.group(y, gx, normalize_or_zero8(n), covered);
-            gx += 1;
+            gx += run;
+            continue;
         }
+        // Several triangles (or some background, or the image's right edge): each
+        // triangle's lanes computed 8 wide and merged before the normalization, which
+        // works lane by lane, so one normalization serves all of the group's triangles.
+        let covered = !group.cmp_eq(none);
+        let on_image = (rect.w as usize - gx * 8).min(8);
+        let mut todo = covered.move_mask() & ((1u32 << on_image) - 1);
+        let zero = F::splat(0.0);
+        let mut n = [zero; 3];
+        while todo != 0 {
+            let id = ids[todo.trailing_zeros() as usize];
+            let lanes_of = group.cmp_eq(F::I::splat(id));
+            todo &= !lanes_of.move_mask();
+            let v = match cache.get(id as u32, tris, scene) {
+                Some(t) => {
+                    let lanes = NormalLanes::<F>::of(t, py);
+                    lanes.unnormalized(lanes.fx(px0))
+                }
+                None => [zero; 3],
+            };
+            let m = lanes_of.to_bits();
+            n = [
+                m.blend(v[0], n[0]),
+                m.blend(v[1], n[1]),
+                m.blend(v[2], n[2]),
+            ];
+        }
+        sink.group(y, gx, normalize_or_zero8(n), covered);
+        gx += 1;
     }
 }
 
@@ -1070,7 +1068,9 @@ impl NormalTri {
     /// [`NormalTri::set_up`] of the triangles `ids` (at most eight), handed to `put(lane,
     /// set-up)`: the same values, to the bit, set up together in lanes ([`attr_planes8`]) where
     /// the triangles have per-vertex normals and fit the lanes, one by one where not (stored
-    /// triangles, large ones, flat normals). A lane costs about a third of a scalar set-up.
+    /// triangles, large ones, flat normals). On sphere_1m a lane ran ~175 instructions
+    /// against the scalar set-up's ~280: gathering into the lanes and storing out of them
+    /// stays per triangle.
     #[inline(always)]
     fn set_up8<F: F8>(
         ids: &[u32],
@@ -1207,9 +1207,10 @@ impl NormalCache {
     }
 
     /// Chooses how the next tile's triangles are set up, from how many the tile drew in the
-    /// pixels of `rect`: in batches where they are small (the batches' scan of the tile costs
-    /// about what eight scalar set-ups save per group of eight pixels; one drawn triangle per
-    /// [`BATCH_PIXELS`] pixels or more), one by one otherwise.
+    /// pixels of `rect`: in batches where it drew one triangle per [`BATCH_PIXELS`] pixels or
+    /// more, one by one otherwise. The scan that notes the ids costs a few instructions per
+    /// group of eight pixels, which tiles of larger triangles do not win back (batched
+    /// everywhere, cornell_box_sphere ran 25.6 M instructions per frame against 23.2).
     #[inline(always)]
     pub(crate) fn batch_for(&mut self, drawn: usize, rect: &TileRect) {
         let pixels = rect.w.max(0) as usize * rect.h.max(0) as usize;
