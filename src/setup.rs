@@ -1147,6 +1147,26 @@ mod tests {
         }
     }
 
+    /// Whether a corner of `t` lies [`SETUP_SMALL`] or more from corner 0 on some axis (the
+    /// eight-lane set-ups leave such a triangle to the scalar code).
+    fn beyond_setup_small(t: &[ScreenVertex; 3]) -> bool {
+        t.iter().any(|a| {
+            let (dx, dy) = (a.x - t[0].x, a.y - t[0].y);
+            dx.abs() >= SETUP_SMALL || dy.abs() >= SETUP_SMALL
+        })
+    }
+
+    /// The AVX2 tier's `avx()` prints as the portable tier's `got` does (bit for bit), where
+    /// the CPU has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    fn same_in_avx2<T: std::fmt::Debug>(got: &T, avx: impl FnOnce() -> T) {
+        if crate::simd::has_avx2() {
+            // SAFETY: `has_avx2()` returned true.
+            let avx = unsafe { crate::simd::avx2::run(avx) };
+            assert_eq!(format!("{avx:?}"), format!("{got:?}"), "AVX2 lanes");
+        }
+    }
+
     /// What `setup8` answers for lane `l`, through the public scalar set-up's shape: the lane's
     /// set-up and the occlusion bounds it was asked about, or `None` where it leaves the lane to
     /// the scalar code.
@@ -1241,20 +1261,11 @@ mod tests {
                 }
                 let got = lanes8::<wide::f32x8>(&c, &vp);
                 #[cfg(target_arch = "x86_64")]
-                if crate::simd::has_avx2() {
-                    // SAFETY: `has_avx2()` returned true.
-                    let avx = unsafe {
-                        crate::simd::avx2::run(|| lanes8::<crate::simd::avx2::F>(&c, &vp))
-                    };
-                    assert_eq!(format!("{avx:?}"), format!("{got:?}"), "AVX2 lanes");
-                }
+                same_in_avx2(&got, || lanes8::<crate::simd::avx2::F>(&c, &vp));
                 for (l, t) in tris.iter().enumerate() {
                     let v = [0, 1, 2].map(|k| SetupVertex::original(t[k], k));
                     let cl = classify_binned(v, &vp);
-                    let far = t.iter().any(|a| {
-                        let (dx, dy) = (a.x - t[0].x, a.y - t[0].y);
-                        dx.abs() >= SETUP_SMALL || dy.abs() >= SETUP_SMALL
-                    });
+                    let far = beyond_setup_small(t);
                     let Some((got, zmin, bbox)) = got[l] else {
                         assert!(far, "lane {l} of {t:?} not set up");
                         scalar += 1;
@@ -1343,20 +1354,11 @@ mod tests {
                 }
                 let got = attr_lanes8::<wide::f32x8>(&c, &vp);
                 #[cfg(target_arch = "x86_64")]
-                if crate::simd::has_avx2() {
-                    // SAFETY: `has_avx2()` returned true.
-                    let avx = unsafe {
-                        crate::simd::avx2::run(|| attr_lanes8::<crate::simd::avx2::F>(&c, &vp))
-                    };
-                    assert_eq!(format!("{avx:?}"), format!("{got:?}"), "AVX2 lanes");
-                }
+                same_in_avx2(&got, || attr_lanes8::<crate::simd::avx2::F>(&c, &vp));
                 for (l, t) in tris.iter().enumerate() {
                     let v = [0, 1, 2].map(|k| SetupVertex::original(t[k], k));
                     let want = attr_from_corners(v, &vp, 0);
-                    let far = t.iter().any(|a| {
-                        let (dx, dy) = (a.x - t[0].x, a.y - t[0].y);
-                        dx.abs() >= SETUP_SMALL || dy.abs() >= SETUP_SMALL
-                    });
+                    let far = beyond_setup_small(t);
                     match got[l] {
                         Some(a) => {
                             lanes += 1;
