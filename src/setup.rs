@@ -466,6 +466,13 @@ fn fill_bias<I: I8>(dx: I, dy: I) -> I {
     !((dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero))
 }
 
+/// Three lanes' bits as floats. Not `.map(I8::to_bits)`: the array's `map` stayed a call in
+/// one caller, without its target features (CI's check of the binary caught it).
+#[inline(always)]
+fn bits3<I: I8>(v: [I; 3]) -> [I::F; 3] {
+    [v[0].to_bits(), v[1].to_bits(), v[2].to_bits()]
+}
+
 /// Corner values re-ordered as [`classify_binned`] does: corners 1 and 2 swapped in the
 /// `front` lanes, so that the area is positive.
 #[inline(always)]
@@ -619,7 +626,7 @@ pub(crate) fn setup8<F: F8>(
     let i = F::I::splat;
     let zero = i(0);
     let l = Lanes8::<F>::new(c, vp, SETUP_SMALL);
-    let z = oriented(l.front, [l.zw[0][0], l.zw[1][0], l.zw[2][0]]).map(I8::to_bits);
+    let z = bits3(oriented(l.front, [l.zw[0][0], l.zw[1][0], l.zw[2][0]]));
     let handled = l.small.move_mask() & lanes;
     let mut live = handled;
     let zmin = z[0].min(z[1]).min(z[2]);
@@ -759,7 +766,7 @@ pub(crate) fn attr_planes8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> At
     let l = Lanes8::<F>::new(c, vp, SETUP_SMALL);
     let live = (l.small & !l.area.cmp_eq(zero)).move_mask() & lanes;
     let (x, y) = (oriented(l.front, l.x), oriented(l.front, l.y));
-    let w = oriented(l.front, [l.zw[0][1], l.zw[1][1], l.zw[2][1]]).map(I8::to_bits);
+    let w = bits3(oriented(l.front, [l.zw[0][1], l.zw[1][1], l.zw[2][1]]));
     let one = vp.one;
     let inv_one = F::splat(1.0 / one as f32);
     let f = F::from_i32;
