@@ -1301,9 +1301,10 @@ const CACHE_SLOTS: usize = 32;
 /// third the size, and the worker keeps the cache, so a tile resets only the ids (sphere_1m
 /// missed 209 k times per frame at 128 slots, 256 k at 32, 196 k at 4096, set up one by one).
 /// The batches need more: the ids noted for a batch claim their slots together, and at 128
-/// slots their collisions cost sphere_1m 56 k scalar set-ups a frame; 256 slots ran 428.0 M
-/// instructions per frame, 512 (the whole L1 data cache of this project's host) 426.3.
-const NORMAL_SLOTS: usize = 256;
+/// slots their collisions cost sphere_1m 56 k scalar set-ups a frame. 512 slots (32 KB of
+/// set-ups per worker) ran sphere_1m in 426.3 M instructions per frame and sphere_100k in
+/// 112.1, 256 slots in 428.0 and 115.0 (more than at 128 one by one: 113.6).
+const NORMAL_SLOTS: usize = 512;
 
 /// Pixels per drawn triangle at most where [`NormalCache::batch_for`] chooses batches.
 const BATCH_PIXELS: usize = 16;
