@@ -1378,13 +1378,7 @@ mod tests {
 
     #[test]
     fn normal_setups_in_lanes_equal_the_scalar_ones_to_the_bit() {
-        let mut seed = 0x853c_49e6_748f_ea9bu64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::xorshift64(0x853c_49e6_748f_ea9bu64);
         let vp = crate::vertex::Viewport::new(640, 360);
         let mut b = SceneBuilder::new();
         let nv = 300;

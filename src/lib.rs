@@ -47,6 +47,18 @@
 
 #![warn(missing_docs)]
 
+/// The tests' pseudo-random numbers: xorshift64 from `seed` (not zero), the same sequence on
+/// every run.
+#[cfg(test)]
+pub(crate) fn xorshift64(mut seed: u64) -> impl FnMut() -> u64 {
+    move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    }
+}
+
 pub mod binning;
 pub mod camera;
 pub mod clip;

@@ -1111,13 +1111,8 @@ mod tests {
         // Corners on a grid of 1/4 pixel around a small target, so that many edges and corners
         // fall on pixel centres (the fill rule decides) and many boxes are clipped by the
         // target's edges; both orientations, and the coarsest sub-pixel grid.
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = |n: i32| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed % n as u64) as i32
-        };
+        let mut rng = crate::xorshift64(0x2545_f491_4f6c_dd1d);
+        let mut next = |n: i32| (rng() % n as u64) as i32;
         for bits in [8, 4] {
             let vp = Viewport::with_subpixel_bits(6, 5, bits);
             let one = vp.one;
@@ -1225,13 +1220,7 @@ mod tests {
 
     #[test]
     fn eight_lane_setup_equals_the_scalar_setup_to_the_bit() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::xorshift64(0x9e37_79b9_7f4a_7c15u64);
         let (mut lanes, mut scalar) = (0, 0);
         for (w, h, bits, depth) in [
             (1920, 1080, 8, crate::vertex::DepthFormat::D32f),
@@ -1320,13 +1309,7 @@ mod tests {
 
     #[test]
     fn eight_lane_attribute_planes_equal_the_scalar_ones_to_the_bit() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::xorshift64(0x2545_f491_4f6c_dd1du64);
         let (mut lanes, mut scalar, mut flat) = (0, 0, 0);
         for (w, h, bits) in [(1920, 1080, 8), (301, 187, 4), (64, 48, 6)] {
             let vp = Viewport::with_subpixel_bits(w, h, bits);
