@@ -451,16 +451,18 @@ impl TileRaster {
         } else if bx1 - bx0 < LANES as i32 {
             // One column, the commonest case: a call of its own keeps it out of the loop below
             // (3.5% fewer instructions on grid_100k).
-            walk_column::<F>(r, t, clipped, self.size, &mut write);
+            let edges = ColumnEdges::new(t, clipped);
+            walk_column::<F>(r, t, &edges, clipped, self.size, &mut write);
         } else if bx1 - bx0 < COLUMNS * LANES as i32 {
             // At most 32 pixels wide (most triangles of a mid-sized mesh, and the parts of
             // bigger ones a tile clips): columns of 8 pixels, each one unaligned group per row,
             // where the aligned blocks would often take two. Of limits of 16, 24, 32, 64 px
             // and every width, 32 ran the fewest instructions (callgrind).
+            let edges = ColumnEdges::new(t, clipped);
             let mut x = bx0;
             while x <= bx1 {
                 let x1 = (x + LANES as i32 - 1).min(bx1);
-                walk_column::<F>(r, t, [x, by0, x1, by1], self.size, &mut write);
+                walk_column::<F>(r, t, &edges, [x, by0, x1, by1], self.size, &mut write);
                 x += LANES as i32;
             }
         } else {
@@ -816,14 +818,93 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
     }
 }
 
-/// [`walk`] for a column of the box at most 8 pixels wide: per row one group of 8 pixels,
-/// starting at the column's left edge (or 8 pixels before the tile's right edge, if that is
-/// further left), its edge values stepped from row to row. The same edge values and the same
-/// depth arithmetic per pixel as [`walk`], so the same result.
+/// What the columns of one triangle's box within a tile share ([`walk_column`]): the edges at
+/// the box's top-left pixel, the steps of those the box needs tested, and the lanes of the
+/// row bounds' quotients. Set up once per box rather than once per column (a box of a
+/// mid-sized triangle is two to four columns).
+struct ColumnEdges<F: F8> {
+    /// The box `[bx0, by0, bx1, by1]`.
+    bbox: [i32; 4],
+    /// The edges at `(bx0, by0)` (an edge inside the whole box may not fit 32 bits).
+    ek: [i64; 3],
+    /// `-1` for an edge the box needs tested, `0` for one inside all of it: by the overflow
+    /// bound (module comment) the values of a tested edge fit 32 bits within the box, and an
+    /// untested one's lanes stay 0, so they are covered.
+    test: [i32; 3],
+    /// Per lane `lane · a` of the tested edges.
+    lane_a: [F::I; 3],
+    /// The tested edges' steps from row to row.
+    step: [F::I; 3],
+}
+
+impl<F: F8> ColumnEdges<F> {
+    #[inline(always)]
+    fn new(t: &TriSetup, bbox: [i32; 4]) -> ColumnEdges<F> {
+        let [bx0, by0, bx1, by1] = bbox;
+        let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
+        let lane_i = F::I::new(LANE_I);
+        let mut ek = [0i64; 3];
+        let mut test = [0i32; 3];
+        let mut lane_a = [F::I::splat(0); 3];
+        let mut step = [F::I::splat(0); 3];
+        for k in 0..3 {
+            let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
+            ek[k] = t.edge_at(k, bx0, by0);
+            let tested = ek[k] + ak.min(0) * w + bk.min(0) * h < 0;
+            test[k] = -(tested as i32);
+            lane_a[k] = lane_i * F::I::splat(t.a[k] & test[k]);
+            step[k] = F::I::splat(t.b[k] & test[k]);
+        }
+        ColumnEdges {
+            bbox,
+            ek,
+            test,
+            lane_a,
+            step,
+        }
+    }
+
+    /// The rows `dy_lo..=dy_hi` (from `by0`) of a column, its edges' values `m0` at its best
+    /// lane of row 0, where every edge can have a lane inside it (an edge crosses its best
+    /// lane's zero between rows `m0 / −b`). One quotient per lane, the first rows' and
+    /// (negated) the last rows' at once: `m0 / b − ε` is exactly `−(m0 / −b + ε)`, so the
+    /// rounding matches the scalar `ceil(m0 / −b − ε)` and `floor(m0 / −b + ε)` of each edge.
+    /// Built here, not with the box: most columns are too short to be bounded (and most boxes
+    /// of a big mesh are one column).
+    #[inline(always)]
+    fn rows(t: &TriSetup, m0: [i64; 3], h: i32) -> (i32, i32) {
+        let b = t.b;
+        // Lanes 0–2 bound where `b > 0` (an edge that rises down the column: its first row),
+        // lanes 4–6 where `b < 0` (one that falls: minus its last row), dividing by `−b` and
+        // `b`; the others divide by 1 and are left out.
+        let bv = F::I::new([b[0], b[1], b[2], 0, -b[0], -b[1], -b[2], 0]);
+        let bounding = bv.cmp_gt(F::I::splat(0));
+        let div = F::from_i32(bounding.blend(F::I::splat(0) - bv, F::I::splat(1)));
+        let m = m0.map(|v| v as f32);
+        let q = F::new([m[0], m[1], m[2], 0.0, m[0], m[1], m[2], 0.0]) / div - F::splat(ROW_EPS);
+        // Clamped short of ±(h + 2), which keeps each bound's decision (a first row past `h`,
+        // a last one before 0) and its conversion in range.
+        let lim = (h + 2) as f32;
+        let q = q
+            .ceil()
+            .clamp_num(F::splat(-lim), F::splat(lim))
+            .trunc_int_in_range();
+        // Lanes that do not bound: 0 for a first row, −h for a negated last one.
+        let pad = F::I::new([0, 0, 0, 0, -h, -h, -h, -h]);
+        let r = bounding.blend(q, pad).to_array();
+        (r[0].max(r[1]).max(r[2]), -(r[4].max(r[5]).max(r[6])))
+    }
+}
+
+/// [`walk`] for a column of the box `e.bbox` at most 8 pixels wide: per row one group of 8
+/// pixels, starting at the column's left edge (or 8 pixels before the tile's right edge, if
+/// that is further left), its edge values stepped from row to row. The same edge values and
+/// the same depth arithmetic per pixel as [`walk`], so the same result.
 #[inline(always)]
 fn walk_column<F: F8>(
     r: &TileRect,
     t: &TriSetup,
+    e: &ColumnEdges<F>,
     column: [i32; 4],
     size: usize,
     f: &mut DepthWrite<'_, F>,
@@ -836,54 +917,38 @@ fn walk_column<F: F8>(
     // Rows `dy_lo..=dy_hi` (from `by0`) are the only ones where every edge has a lane of the
     // column inside it: a row outside them has no coverage, so the loop skips it. The top
     // and bottom rows of a column's box are often empty (teapot: 40% of the rows walked).
-    // Selects rather than branches: which edges bound the rows, and which are inside the
-    // whole column, is as good as random from one column to the next.
+    let dx = (bx0 - e.bbox[0]) as i64;
     let ek = [
-        t.edge_at(0, bx0, by0),
-        t.edge_at(1, bx0, by0),
-        t.edge_at(2, bx0, by0),
+        e.ek[0] + t.a[0] as i64 * dx,
+        e.ek[1] + t.a[1] as i64 * dx,
+        e.ek[2] + t.a[2] as i64 * dx,
     ];
     let mut out = false;
-    let (mut dy_lo, mut dy_hi) = (0i64, h);
-    for (k, &e_k) in ek.iter().enumerate() {
+    let mut m0 = [0i64; 3];
+    for k in 0..3 {
         let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
         // The edge at the column's best lane, row 0.
-        let m0 = e_k + ak.max(0) * w;
-        out |= m0 + bk.max(0) * h < 0;
-        // Columns of at most 3 rows walk them all: the bound costs more than it skips there
-        // (grid_100k 1.04 with it, 0.93 without, against before the bounds).
-        if h >= 3 {
-            // The row where the best lane crosses the edge: a first row where the edge
-            // rises down the column, a last one where it falls.
-            let x = m0 as f32 / if bk == 0 { 1.0 } else { -bk as f32 };
-            // Integer selects after the rounding: they compile to conditional moves, where
-            // float ones kept a branch.
-            let first = (x - ROW_EPS).ceil() as i64;
-            let last = (x + ROW_EPS).floor() as i64;
-            dy_lo = dy_lo.max(if bk > 0 { first } else { 0 });
-            dy_hi = dy_hi.min(if bk < 0 { last } else { h });
-        }
+        m0[k] = ek[k] + ak.max(0) * w;
+        out |= m0[k] + bk.max(0) * h < 0;
     }
+    // Columns of at most 3 rows walk them all: the bound costs more than it skips there
+    // (grid_100k 1.04 with it, 0.93 without, against before the bounds).
+    let (dy_lo, dy_hi) = if h >= 3 {
+        ColumnEdges::<F>::rows(t, m0, h as i32)
+    } else {
+        (0, h as i32)
+    };
     if out || dy_lo > dy_hi {
         return;
     }
-    let mut e = [F::I::splat(0); 3];
-    let mut step = [F::I::splat(0); 3];
+    let mut ev = [F::I::splat(0); 3];
     for k in 0..3 {
-        let (ak, bk) = (t.a[k] as i64, t.b[k] as i64);
-        // An edge inside the whole column needs no test (and may not fit 32 bits).
-        let test = ek[k] + ak.min(0) * w + bk.min(0) * h < 0;
         // Lane 0 sits at px0 <= bx0, at most 7 pixels left of the column (see the overflow
         // bound in the module comment).
-        let e0 = (ek[k] + ak * (px0 - bx0) as i64 + bk * dy_lo) as i32;
-        let (e0, a, b) = if test {
-            (e0, t.a[k], t.b[k])
-        } else {
-            (0, 0, 0)
-        };
-        e[k] = F::I::splat(e0) + lane_i * F::I::splat(a);
-        step[k] = F::I::splat(b);
+        let e0 = (ek[k] + t.a[k] as i64 * (px0 - bx0) as i64 + t.b[k] as i64 * dy_lo as i64) as i32;
+        ev[k] = F::I::splat(e0 & e.test[k]) + e.lane_a[k];
     }
+    let step = e.step;
     let px = F::I::splat(px0) + lane_i;
     // The sign bit in the lanes outside the box, so that one OR with the edges marks them
     // uncovered (an AND with a box mask compiled to a pack and an unpack per row).
@@ -892,17 +957,17 @@ fn walk_column<F: F8>(
     let fx = F::from_i32(px) - F::splat(t.x_ref);
     let zrow = F::splat(t.z.c) + F::splat(t.z.dx) * fx;
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
-    let py0 = by0 + dy_lo as i32;
+    let py0 = by0 + dy_lo;
     // Cut-outs: a loop of their own, through the lane-by-lane alpha test (one merged with
     // the loop below cost spider and suzanne 12% more instructions per frame).
     if t.flags & FLAG_ALPHA_TEST != 0 {
-        for py in py0..=by0 + dy_hi as i32 {
-            let [e0, e1, e2] = e;
+        for py in py0..=by0 + dy_hi {
+            let [e0, e1, e2] = ev;
             let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
             let row = (py - r.y0) as usize * size + lx as usize;
             f.write_blind(row, px0, py, cov, row_depth(t, zrow, py, unorm));
             for k in 0..3 {
-                e[k] = e[k] + step[k];
+                ev[k] = ev[k] + step[k];
             }
         }
         return;
@@ -920,14 +985,14 @@ fn walk_column<F: F8>(
         size,
         lx: lx as usize,
         // Exclusive: an inclusive range's exhaustion flag cost three instructions a row.
-        py: py0..by0 + dy_hi as i32 + 1,
+        py: py0..by0 + dy_hi + 1,
         id_v: f.id_v,
     };
     // The depth format's rounding decided once per column, not per row.
     if unorm {
-        rows.walk::<true>(t, e, step, out_box, zrow);
+        rows.walk::<true>(t, ev, step, out_box, zrow);
     } else {
-        rows.walk::<false>(t, e, step, out_box, zrow);
+        rows.walk::<false>(t, ev, step, out_box, zrow);
     }
 }
 

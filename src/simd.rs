@@ -70,6 +70,8 @@ pub(crate) trait F8:
     fn sqrt(self) -> Self;
     /// Round to nearest, ties to even (lanes beyond `i32` unchanged).
     fn round(self) -> Self;
+    /// Round up to an integer (lanes beyond `2^23` unchanged).
+    fn ceil(self) -> Self;
     /// Truncation to `i32`: NaN gives 0, too large gives `i32::MAX`, too small `i32::MIN`.
     fn trunc_int(self) -> Self::I;
     /// [`F8::trunc_int`] of lanes known to lie strictly between `-2^31` and `2^31`, without
@@ -192,6 +194,10 @@ impl F8 for f32x8 {
     #[inline(always)]
     fn round(self) -> Self {
         f32x8::round(self)
+    }
+    #[inline(always)]
+    fn ceil(self) -> Self {
+        f32x8::ceil(self)
     }
     #[inline(always)]
     fn trunc_int(self) -> i32x8 {
@@ -523,6 +529,10 @@ pub(crate) mod avx2 {
             out_of_range.blend(self, f)
         }
         #[inline(always)]
+        fn ceil(self) -> Self {
+            Self(avx!(_mm256_ceil_ps(self.0)))
+        }
+        #[inline(always)]
         fn trunc_int(self) -> I<MASKED> {
             let non_nan = self & Self(avx!(_mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0)));
             let flip = Self(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(
@@ -763,6 +773,7 @@ mod tests {
             bits(x.clamp_num(lo, lo.max(F::splat(0.5))).to_array()),
             bits(x.sqrt().to_array()),
             bits(x.round().to_array()),
+            bits(x.ceil().to_array()),
             i(x.trunc_int()),
             i(x.clamp_num(F::splat(-1e9), F::splat(1e9))
                 .trunc_int_in_range()),
