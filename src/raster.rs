@@ -808,7 +808,7 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
                         continue;
                     }
                     let py = r.y0 + row;
-                    let z = row_depth(t, zrow, py, unorm);
+                    let z = row_depth(t, zrow, py as f32, unorm);
                     f.row(row as usize * gpr + g, px0, py, cov, z);
                 }
             }
@@ -965,7 +965,7 @@ fn walk_column<F: F8>(
             let [e0, e1, e2] = ev;
             let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
             let row = (py - r.y0) as usize * size + lx as usize;
-            f.write_blind(row, px0, py, cov, row_depth(t, zrow, py, unorm));
+            f.write_blind(row, px0, py, cov, row_depth(t, zrow, py as f32, unorm));
             for k in 0..3 {
                 ev[k] = ev[k] + step[k];
             }
@@ -1025,7 +1025,10 @@ impl<F: F8> ColumnRows<'_, F> {
         let rows = self.depth.chunks_exact_mut(self.size);
         let rows = rows.zip(self.vis.chunks_exact_mut(self.size));
         let lanes = self.lx..self.lx + LANES;
-        for (py, (d, v)) in self.py.zip(rows) {
+        // The row as a float, stepped: exact (rows are far below 2^24), and one addition
+        // where the conversion took two instructions a row.
+        let mut fpy = self.py.start as f32;
+        for (_, (d, v)) in self.py.zip(rows) {
             let (Some(d), Some(v)) = (d.get_mut(lanes.clone()), v.get_mut(lanes.clone())) else {
                 return;
             };
@@ -1034,20 +1037,21 @@ impl<F: F8> ColumnRows<'_, F> {
             };
             let [e0, e1, e2] = e;
             let cov = (e0 | e1 | e2 | out_box).cmp_gt(F::I::splat(-1));
-            store_blind(d, v, self.id_v, cov, row_depth(t, zrow, py, UNORM));
+            store_blind(d, v, self.id_v, cov, row_depth(t, zrow, fpy, UNORM));
             for k in 0..3 {
                 e[k] = e[k] + step[k];
             }
+            fpy += 1.0;
         }
     }
 }
 
-/// The depths of 8 pixels of row `py` (a block's or a column's), given the lanes'
-/// `c + dx · fx` of the depth plane (`zrow`): [`TriSetup::depth_at`]'s operations in its
-/// order, 8 lanes at a time.
+/// The depths of 8 pixels of row `fpy` (`py as f32`; a block's or a column's), given the
+/// lanes' `c + dx · fx` of the depth plane (`zrow`): [`TriSetup::depth_at`]'s operations in
+/// its order, 8 lanes at a time.
 #[inline(always)]
-fn row_depth<F: F8>(t: &TriSetup, zrow: F, py: i32, unorm: bool) -> F {
-    let fy = py as f32 - t.y_ref;
+fn row_depth<F: F8>(t: &TriSetup, zrow: F, fpy: f32, unorm: bool) -> F {
+    let fy = fpy - t.y_ref;
     let z = (zrow + F::splat(t.z.dy * fy)).clamp_num(F::splat(t.zmin), F::splat(t.zmax));
     if unorm {
         z.round()
