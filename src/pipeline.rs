@@ -1645,7 +1645,7 @@ fn draw_bins<F: F8>(
     draw: &mut impl DrawTri,
 ) -> usize {
     let entries: usize = c.tris.chunks.iter().map(|ch| ch.bin(tile).len()).sum();
-    if entries <= DepthBound::FIRST as usize {
+    if entries <= DepthBound::first_refresh(entries) as usize {
         // Too few entries for a refresh: no bound would hide anything.
         let mut culled = 0;
         for (ci, chunk) in c.tris.chunks.iter().enumerate() {
@@ -1655,7 +1655,12 @@ fn draw_bins<F: F8>(
         }
         return entries - culled as usize;
     }
-    bound.reset(c.far, c.tris.vp.depth.unorm_scale().is_some(), rect);
+    bound.reset(
+        c.far,
+        c.tris.vp.depth.unorm_scale().is_some(),
+        rect,
+        entries,
+    );
     let mut culled = 0u64;
     for (ci, chunk) in c.tris.chunks.iter().enumerate() {
         let bin = chunk.bin(tile);

@@ -163,27 +163,52 @@ impl Default for DepthBound {
 }
 
 impl DepthBound {
-    /// Bin entries before a tile's first refresh.
+    /// Bin entries before the first refresh of a tile of more than [`DepthBound::MANY`].
     pub const FIRST: u32 = 64;
 
-    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`.
+    /// A tile of at most this many entries holds few triangles, mostly large ones, and is
+    /// first refreshed after [`DepthBound::FIRST_FEW`]; its first ones may already cover
+    /// whole blocks. A tile of more holds small ones, which cover little of it after a few:
+    /// refreshed earlier, sphere_100k, stanford_bunny and grid_100k ran 1.9–2.6% more
+    /// instructions (callgrind), refreshes that hid nothing.
+    pub const MANY: usize = 64;
+
+    /// Bin entries before the first refresh of a tile of at most [`DepthBound::MANY`]. Of 4,
+    /// 8, 16, 32 and 64, 16 ran the fewest instructions on suzanne, spider and
+    /// cornell_box_sphere (16.79 against 17.19 M per frame at 64 on suzanne, whose back faces
+    /// are drawn: the SCENE_SPEC scene culls none).
+    pub const FIRST_FEW: u32 = 16;
+
+    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`,
+    /// first refreshed after [`DepthBound::FIRST`] entries.
     pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
         let mut b = DepthBound::default();
-        b.reset(clear, unorm, rect);
+        b.reset(clear, unorm, rect, usize::MAX);
         b
     }
 
-    /// Starts over for a cleared tile, as [`DepthBound::new`]; the block array is not touched
-    /// until the first refresh writes it (until then `near` is the clear value, so no lookup
-    /// reads it).
+    /// Starts over for a cleared tile of `entries` bin entries, as [`DepthBound::new`]; the
+    /// block array is not touched until the first refresh writes it (until then `near` is the
+    /// clear value, so no lookup reads it).
     #[inline(always)]
-    pub fn reset(&mut self, clear: f32, unorm: bool, rect: &TileRect) {
+    pub fn reset(&mut self, clear: f32, unorm: bool, rect: &TileRect, entries: usize) {
         self.far = clear;
         self.near = clear;
         self.rect = *rect;
         self.unorm = unorm;
         self.seen = 0;
-        self.next = DepthBound::FIRST;
+        self.next = DepthBound::first_refresh(entries);
+    }
+
+    /// Entries before the first refresh of a tile of `entries`: a tile of no more than this
+    /// is drawn without a bound.
+    #[inline(always)]
+    pub fn first_refresh(entries: usize) -> u32 {
+        if entries <= DepthBound::MANY {
+            DepthBound::FIRST_FEW
+        } else {
+            DepthBound::FIRST
+        }
     }
 
     /// Bin entries until the next refresh (at least 1).
@@ -224,6 +249,16 @@ impl DepthBound {
         }
         self.far = far;
         self.near = near;
+    }
+}
+
+/// `b > a ? b : a`: the larger of two numbers (one `maxss`; `f32::max` adds a NaN test).
+#[inline(always)]
+fn above(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
     }
 }
 
@@ -294,21 +329,29 @@ impl TileRaster {
         let (w, h) = (w.min(self.size), h.min(self.size));
         let gpr = self.size / LANES;
         let (full, rest) = (w / LANES, w % LANES);
+        let low = F::splat(f32::NEG_INFINITY);
+        // Lanes right of the target's edge hold stale depths: not part of the bound.
+        let on_target = F::I::new(LANE_I).cmp_lt(F::I::splat(rest as i32)).to_bits();
         for by in 0..h.div_ceil(LANES) {
             let rows = (h - by * LANES).min(LANES);
             for bx in 0..w.div_ceil(LANES) {
-                let mut m = F::splat(f32::NEG_INFINITY);
+                // A running maximum from −∞ that skips NaN, so none gets into `m`.
+                let mut m = low;
                 for r in 0..rows {
                     if let Some(d) = self.depth.get((by * LANES + r) * gpr + bx) {
-                        m = m.max(F::new(*d.as_array_ref()));
+                        m = m.max_over(F::new(*d.as_array_ref()));
                     }
                 }
-                // Lanes right of the target's edge hold stale depths: not part of the bound.
-                let lanes = if bx < full { LANES } else { rest };
-                let mut v = f32::NEG_INFINITY;
-                for &d in &m.to_array()[..lanes] {
-                    v = if d > v { d } else { v };
+                if bx >= full {
+                    m = on_target.blend(m, low);
                 }
+                // A tree of comparisons over the lanes, not a loop over a slice of them: half
+                // the instructions of a refresh (mostly at 16 blocks).
+                let a = m.to_array();
+                let v = above(
+                    above(above(a[0], a[1]), above(a[2], a[3])),
+                    above(above(a[4], a[5]), above(a[6], a[7])),
+                );
                 if let Some(o) = out.get_mut(by * gpr + bx) {
                     *o = v;
                 }

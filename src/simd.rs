@@ -63,6 +63,10 @@ pub(crate) trait F8:
     fn max(self, rhs: Self) -> Self;
     /// `self > rhs ? rhs : self` per lane.
     fn min(self, rhs: Self) -> Self;
+    /// `rhs > self ? rhs : self` per lane: `self` where either is NaN. One `maxps` with the
+    /// operands swapped, where [`F8::max`] also takes `rhs` for a NaN `self` (two more
+    /// instructions); for a running maximum that starts from a number.
+    fn max_over(self, rhs: Self) -> Self;
     /// `self.max(lo).min(hi)` for bounds that are not NaN, which needs none of `max`'s and
     /// `min`'s NaN handling of `rhs` (a blend each, per call).
     fn clamp_num(self, lo: Self, hi: Self) -> Self;
@@ -182,6 +186,10 @@ impl F8 for f32x8 {
     #[inline(always)]
     fn min(self, rhs: Self) -> Self {
         f32x8::min(self, rhs)
+    }
+    #[inline(always)]
+    fn max_over(self, rhs: Self) -> Self {
+        CmpGt::cmp_gt(rhs, self).blend(rhs, self)
     }
     #[inline(always)]
     fn clamp_num(self, lo: Self, hi: Self) -> Self {
@@ -508,6 +516,11 @@ pub(crate) mod avx2 {
             rhs.is_nan()
                 .blend(self, Self(avx!(_mm256_min_ps(self.0, rhs.0))))
         }
+        // `maxps(a, b)` is `a > b ? a : b`.
+        #[inline(always)]
+        fn max_over(self, rhs: Self) -> Self {
+            Self(avx!(_mm256_max_ps(rhs.0, self.0)))
+        }
         // With `lo` and `hi` not NaN, `max`'s and `min`'s blends keep what the instructions
         // return.
         #[inline(always)]
@@ -770,6 +783,7 @@ mod tests {
             bits((x / y).to_array()),
             bits(x.max(y).to_array()),
             bits(x.min(y).to_array()),
+            bits(x.max_over(y).to_array()),
             bits(x.clamp_num(lo, lo.max(F::splat(0.5))).to_array()),
             bits(x.sqrt().to_array()),
             bits(x.round().to_array()),

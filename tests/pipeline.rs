@@ -206,10 +206,10 @@ fn nan_inf_and_degenerate_triangles_are_dropped() {
     assert!(fb.color.iter().any(|p| p[0] > 0));
 }
 
-/// An occluder from x = -3 to `right` (3 fills the screen), a dense grid of small triangles
-/// behind it and a quad that crosses it, in the order `occluder_first` says; unlit materials
-/// red, green and blue.
-fn hidden_grid(occluder_first: bool, right: f32) -> Scene {
+/// An occluder from x = -3 to `right` (3 fills the screen), a grid of `n × n` cells of two
+/// triangles behind it and a quad that crosses it, in the order `occluder_first` says; unlit
+/// materials red, green and blue.
+fn hidden_grid(occluder_first: bool, right: f32, n: usize) -> Scene {
     let mut b = SceneBuilder::new();
     let red = b.material(Material::diffuse("red", Vec3::X));
     let green = b.material(Material::diffuse("green", Vec3::Y));
@@ -233,9 +233,6 @@ fn hidden_grid(occluder_first: bool, right: f32) -> Scene {
     if occluder_first {
         occluder(&mut b);
     }
-    // About 3 px cells: some reach across the edges of 8 × 8 blocks, and a 32 px tile gets
-    // over 200 bin entries, so its bounds are refreshed.
-    let n = 40;
     let step = 6.0 / n as f32;
     for j in 0..n {
         for i in 0..n {
@@ -275,35 +272,41 @@ fn triangles_behind_a_tiles_depth_bound_are_skipped_and_the_image_is_unchanged()
     // Filling the screen (every tile gets a bound), and ending inside a tile, on the edge of
     // an 8 × 8 block (x = 56 px: only the covered blocks get a bound, and a triangle that
     // reaches from one into the next must still be drawn).
-    for right in [3.0, 8.0 / 48.0 * 2.5 * 30f32.to_radians().tan() + 1e-4] {
-        let (front, back) = (hidden_grid(true, right), hidden_grid(false, right));
-        for depth in [DepthFormat::D32f, DepthFormat::D16, DepthFormat::D32fRev] {
-            for shading in [Shading::Deferred, Shading::Forward] {
-                for threads in [1, 2] {
-                    let o = RenderOptions {
-                        threads,
-                        tile_size: Some(32),
-                        depth,
-                        shading,
-                        ..RenderOptions::default()
-                    };
-                    let what = format!("right={right} {depth:?} {shading:?} threads={threads}");
-                    let render = |s: &Scene| {
-                        let mut r = Renderer::new(o.clone()).unwrap();
-                        let mut fb = tegula::Framebuffer::new(96, 96, true).unwrap();
-                        let stats = r.render(s, &c, &mut fb).unwrap();
-                        (fb, stats.depth_culled)
-                    };
-                    let (a, culled) = render(&front);
-                    let (b, _) = render(&back);
-                    // Most of the grid comes after the occluder covers its tiles.
-                    assert!(culled > 500, "{what}: {culled} culled");
-                    assert_eq!(a.color, b.color, "{what}: colour");
-                    assert_eq!(a.depth, b.depth, "{what}: depth");
-                    assert_eq!(a.pixel(48, 48), [0, 0, 255, 255], "{what}: crossing quad");
-                    assert_eq!(a.pixel(2, 2), [255, 0, 0, 255], "{what}: occluder");
-                    if right < 1.0 {
-                        assert_eq!(a.pixel(93, 2), [0, 255, 0, 255], "{what}: uncovered grid");
+    // 40 × 40 cells of about 3 px: some reach across the edges of 8 × 8 blocks, and a 32 px
+    // tile gets over 200 bin entries, so its bounds are refreshed after 64 of them and again;
+    // 12 × 12 cells: 30–60 entries a tile, refreshed after 16 (`DepthBound::FIRST_FEW`).
+    for (n, min_culled) in [(40, 500), (12, 50)] {
+        for right in [3.0, 8.0 / 48.0 * 2.5 * 30f32.to_radians().tan() + 1e-4] {
+            let (front, back) = (hidden_grid(true, right, n), hidden_grid(false, right, n));
+            for depth in [DepthFormat::D32f, DepthFormat::D16, DepthFormat::D32fRev] {
+                for shading in [Shading::Deferred, Shading::Forward] {
+                    for threads in [1, 2] {
+                        let o = RenderOptions {
+                            threads,
+                            tile_size: Some(32),
+                            depth,
+                            shading,
+                            ..RenderOptions::default()
+                        };
+                        let what =
+                            format!("n={n} right={right} {depth:?} {shading:?} threads={threads}");
+                        let render = |s: &Scene| {
+                            let mut r = Renderer::new(o.clone()).unwrap();
+                            let mut fb = tegula::Framebuffer::new(96, 96, true).unwrap();
+                            let stats = r.render(s, &c, &mut fb).unwrap();
+                            (fb, stats.depth_culled)
+                        };
+                        let (a, culled) = render(&front);
+                        let (b, _) = render(&back);
+                        // Most of the grid comes after the occluder covers its tiles.
+                        assert!(culled > min_culled, "{what}: {culled} culled");
+                        assert_eq!(a.color, b.color, "{what}: colour");
+                        assert_eq!(a.depth, b.depth, "{what}: depth");
+                        assert_eq!(a.pixel(48, 48), [0, 0, 255, 255], "{what}: crossing quad");
+                        assert_eq!(a.pixel(2, 2), [255, 0, 0, 255], "{what}: occluder");
+                        if right < 1.0 {
+                            assert_eq!(a.pixel(93, 2), [0, 255, 0, 255], "{what}: uncovered grid");
+                        }
                     }
                 }
             }
