@@ -335,10 +335,23 @@ impl TileRaster {
         for by in 0..h.div_ceil(LANES) {
             let rows = (h - by * LANES).min(LANES);
             for bx in 0..w.div_ceil(LANES) {
+                // The block's groups, `gpr` apart. Taken as one slice, so that no block can
+                // miss them all: where one could, the compiler made the loop over a row's
+                // blocks a second copy for that case, storing −∞ with AVX masked stores
+                // (microcode on AMD before Zen 4; `.ci/run` refuses them).
+                let top = by * LANES * gpr + bx;
+                let Some(col) = self.depth.get(top..=top + (rows.max(1) - 1) * gpr) else {
+                    // Never (the tile's rows are in its buffer): a block of unknown depth
+                    // hides nothing.
+                    if let Some(o) = out.get_mut(by * gpr + bx) {
+                        *o = f32::INFINITY;
+                    }
+                    continue;
+                };
                 // A running maximum from −∞ that skips NaN, so none gets into `m`.
                 let mut m = low;
                 for r in 0..rows {
-                    if let Some(d) = self.depth.get((by * LANES + r) * gpr + bx) {
+                    if let Some(d) = col.get(r * gpr) {
                         m = m.max_over(F::new(*d.as_array_ref()));
                     }
                 }
@@ -862,9 +875,10 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
 }
 
 /// What the columns of one triangle's box within a tile share ([`walk_column`]): the edges at
-/// the box's top-left pixel, the steps of those the box needs tested, and the lanes of the
-/// row bounds' quotients. Set up once per box rather than once per column (a box of a
-/// mid-sized triangle is two to four columns).
+/// the box's top-left pixel and the lane steps of those the box needs tested. Set up once per
+/// box rather than once per column (a box of a mid-sized triangle is two to four columns);
+/// testing an edge that is inside one column but not the whole box changes no lane, since its
+/// values there are not negative.
 struct ColumnEdges<F: F8> {
     /// The box `[bx0, by0, bx1, by1]`.
     bbox: [i32; 4],
