@@ -5,9 +5,10 @@
 //! same matrix product as `proj * view * p` but keeps precision when the scene sits far from the
 //! origin: `p - eye` is exact in f32 whenever the two are within a factor of two of each other.
 
+use glam::{Mat4, Vec3};
+
 use crate::error::{invalid, Result};
 use crate::scene::Bounds;
-use glam::{Mat4, Vec3};
 
 /// A perspective camera.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -59,37 +59,42 @@ pub(crate) fn xorshift64(mut seed: u64) -> impl FnMut() -> u64 {
     }
 }
 
-pub mod binning;
-pub mod camera;
-pub mod clip;
-pub mod compare;
-pub mod demo;
-pub mod error;
-pub mod gbuffer;
+mod bins;
+mod camera;
+mod error;
+mod front;
+mod io;
 pub mod limits;
-pub mod obj;
+mod options;
+#[cfg(any(test, feature = "oracle"))]
+#[doc(hidden)]
 pub mod oracle;
-pub mod pipeline;
-pub mod raster;
-pub mod raycast;
-pub mod scene;
-pub mod setup;
-pub mod shade;
-pub mod simd;
-pub mod target;
-pub mod texture;
-pub mod vertex;
+mod reference;
+mod renderer;
+mod scene;
+mod simd;
+mod stats;
+mod target;
+mod tile;
 
 pub use camera::Camera;
 pub use error::{Error, Result};
+pub use front::viewport::DepthFormat;
 pub use glam;
-pub use obj::{load_obj, LoadOptions, Loaded};
-pub use pipeline::{auto_tile_size, FrameStats, RenderOptions, Renderer};
-pub use raycast::Bvh;
-pub use scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
-pub use target::{Framebuffer, Target};
-pub use texture::{Encoding, Filter};
-pub use vertex::DepthFormat;
+pub use io::{load_mask, load_texture, save_mask};
+pub use options::{auto_tile_size, RenderOptions, Shading};
+pub use reference::compare::{compare, reference_error, Comparison, ReferenceError};
+pub use reference::raycast::Bvh;
+pub use renderer::Renderer;
+pub use scene::obj::{load_obj, parse_obj, LoadOptions, Loaded};
+pub use scene::texture::{Encoding, Filter, Texture};
+pub use scene::{
+    demo, face_normals, Bounds, DirectionalLight, Lights, Material, Normals, PointLight, Scene,
+    SceneBuilder, TextureId,
+};
+pub use simd::Simd;
+pub use stats::{FrameStats, FrontStats};
+pub use target::{validate_size, Framebuffer, Target};
 
 /// The README's examples, compiled and run as doctests.
 #[doc = include_str!("../README.md")]

@@ -3,11 +3,12 @@
 
 mod chart;
 
-use clap::{Args, Parser, Subcommand};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
+
+use clap::{Args, Parser, Subcommand};
 use tegula::glam::Vec3;
 use tegula::{Camera, Encoding, Framebuffer, LoadOptions, RenderOptions, Renderer};
 

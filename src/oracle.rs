@@ -6,18 +6,24 @@
 //! fuzz targets in `fuzz/` panic on `Err`, and `tests/fuzz_corpus.rs` replays the committed
 //! corpora through the same functions on stable Rust.
 
-use crate::binning::TileGrid;
-use crate::camera::Camera;
-use crate::clip::{clip_triangle, Polygon};
-use crate::limits::{GUARD_BAND_PX, MAX_CLIPPED_VERTICES, SUBPIXEL_ONE};
-use crate::raster::{NoAlphaTest, TileRaster};
-use crate::scene::{Lights, PointLight, SceneBuilder};
-use crate::setup::{setup_triangle, Rejected, SetupVertex};
-use crate::simd::Simd;
-use crate::vertex::{ScreenVertex, Viewport};
-use crate::{Framebuffer, RenderOptions, Renderer};
-use glam::{DVec4, Vec3};
 use std::sync::{Mutex, OnceLock};
+
+use glam::{DVec4, Vec3};
+
+use crate::bins::grid::TileGrid;
+use crate::camera::Camera;
+use crate::front::clip::{clip_triangle, Polygon};
+use crate::front::setup::{setup_triangle, Rejected, SetupVertex};
+use crate::front::viewport::{ScreenVertex, Viewport};
+use crate::limits::{GUARD_BAND_PX, MAX_CLIPPED_VERTICES, SUBPIXEL_ONE};
+/// Internals the integration tests measure directly: the g-buffer layout a scene gets and the
+/// sRGB decode table.
+pub use crate::scene::texture::srgb_to_linear_table;
+use crate::scene::{Lights, PointLight, SceneBuilder};
+use crate::simd::Simd;
+pub use crate::tile::gbuffer::layout::GBufferLayout;
+use crate::tile::raster::{NoAlphaTest, TileRaster};
+use crate::{Framebuffer, RenderOptions, Renderer};
 
 /// Reads bytes as a stream of values; past the end it yields zeros.
 pub struct Bytes<'a> {
@@ -281,7 +287,8 @@ pub fn check_raster(data: &[u8]) -> Result<(), String> {
 pub fn check_obj(data: &[u8]) -> Result<(), String> {
     let opts = crate::LoadOptions::default();
     let base = std::path::Path::new("/nonexistent-tegula-fuzz-dir");
-    if let Ok(l) = crate::obj::parse_obj(data, std::path::Path::new("fuzz.obj"), base, &opts) {
+    if let Ok(l) = crate::scene::obj::parse_obj(data, std::path::Path::new("fuzz.obj"), base, &opts)
+    {
         l.scene
             .validate()
             .map_err(|e| format!("loader built an invalid scene: {e}"))?;

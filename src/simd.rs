@@ -14,6 +14,7 @@
 //! The software prefetch hints (`prefetch`, `prefetch_ptr`) live here too.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
 use wide::{f32x8, i32x8, CmpEq, CmpGt, CmpLt};
 
 /// Asks the CPU to start loading the cache line that holds `p`.
@@ -423,9 +424,10 @@ pub fn has_avx512() -> bool {
 /// every kernel taking them is `#[inline(always)]` into such a function.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2 {
-    use super::{F8, I8};
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+    use super::{F8, I8};
 
     /// Eight `f32` in one AVX register. `MASKED` says that the tier has mask registers
     /// (AVX-512), where a blend stored over its own source may become one masked store

@@ -16,10 +16,11 @@
 //! (guard band, `limits.rs`) and `span <= 128 + 2·7` (tile plus block overhang), so every
 //! 32-bit edge value stays below `2^31`.
 
-use crate::binning::TileRect;
-use crate::setup::{TriSetup, FLAG_ALPHA_TEST, FLAG_UNORM_DEPTH};
-use crate::simd::{F8, I8};
 use wide::{f32x8, i32x8};
+
+use crate::bins::grid::TileRect;
+use crate::front::setup::{TriSetup, FLAG_ALPHA_TEST, FLAG_UNORM_DEPTH};
+use crate::simd::{F8, I8};
 
 /// Lanes per SIMD step (pixels of one row of a block).
 pub const LANES: usize = 8;
@@ -27,245 +28,19 @@ pub const LANES: usize = 8;
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
 /// Boxes narrower than this many 8-pixel columns are walked column by column.
-const COLUMNS: i32 = 4;
-const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
+pub(crate) const COLUMNS: i32 = 4;
+pub(crate) const LANE_I: [i32; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 
 /// How far a column's first and last rows are widened past their f32 estimates
 /// ([`walk_column`]): the quotients that bound a column are at most its height (below `2^8`),
 /// with a relative error below `2^-21`, so an estimate is within `2^-13` of the exact one and
 /// the widened bounds never cut a row with coverage (at worst they keep one without).
-const ROW_EPS: f32 = 1.0 / 1024.0;
-
-/// Blocks of the largest tile, 128 px (8 × 8 pixels each).
-const MAX_BLOCKS: usize = (crate::limits::MAX_TILE_SIZE as usize / LANES).pow(2);
-
-/// How far back a tile's depth buffer reaches, per 8 × 8 block and over the tile, refreshed
-/// from the buffer after 64, 128, 256, ... bin entries (so the refreshes cost less than two
-/// reads of the buffer per 64 entries): a triangle wholly at or behind the bound of every block
-/// it could draw in cannot pass `LESS` there, and is skipped before set-up. Until a block is
-/// covered its bound is the clear value, which hides nothing.
-///
-/// Unorm depth: every stored value is a whole number and every fragment is rounded, so a
-/// fragment at `z >= zmin >= b` (with `b` whole) rounds to no less than `b`; the bounds are
-/// rounded up to whole numbers to keep that true whatever the buffer holds.
-pub struct DepthBound {
-    /// The farthest of the blocks' bounds.
-    far: f32,
-    /// The nearest of the blocks' bounds: a triangle in front of it is visible somewhere, as
-    /// far as blocks can tell.
-    near: f32,
-    blocks: [f32; MAX_BLOCKS],
-    /// Blocks per row of `blocks`.
-    per_row: usize,
-    rect: TileRect,
-    unorm: bool,
-    /// Bin entries seen, and the count at which the next refresh falls.
-    seen: u32,
-    next: u32,
-}
-
-/// What a tile knows of its hidden surfaces, for `FrameTris::setup_before`: whether a
-/// triangle whose nearest corner is at `zmin` lies wholly behind what the tile holds,
-/// everywhere or in a pixel box.
-pub(crate) trait Occlusion {
-    /// Hidden everywhere in the tile.
-    fn hides(&self, zmin: f32) -> bool;
-    /// Hidden in the inclusive pixel box `bbox` (target pixels).
-    fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool;
-    /// A depth below which nothing is hidden: a triangle nearer than it needs neither test.
-    fn near(&self) -> f32;
-}
-
-/// Knows nothing: every triangle is drawn (bin entries set up without a bound).
-pub(crate) struct NothingHidden;
-
-impl Occlusion for NothingHidden {
-    #[inline(always)]
-    fn hides(&self, _: f32) -> bool {
-        false
-    }
-    #[inline(always)]
-    fn hides_box(&self, _: f32, _: [i32; 4]) -> bool {
-        false
-    }
-    #[inline(always)]
-    fn near(&self) -> f32 {
-        f32::INFINITY
-    }
-}
-
-impl Occlusion for DepthBound {
-    /// Whether nothing at or behind `zmin` can pass anywhere in the tile.
-    #[inline(always)]
-    fn hides(&self, zmin: f32) -> bool {
-        zmin >= self.far
-    }
-
-    /// Whether nothing at or behind `zmin` can pass in the pixel box `bbox` (inclusive, target
-    /// pixels). Only boxes within 2 × 2 blocks are looked up; larger ones are not hidden.
-    #[inline(always)]
-    fn hides_box(&self, zmin: f32, bbox: [i32; 4]) -> bool {
-        if zmin < self.near {
-            return false;
-        }
-        let at = |bx: i32, by: i32| {
-            self.blocks
-                .get(by as usize * self.per_row + bx as usize)
-                .copied()
-                .unwrap_or(f32::INFINITY)
-        };
-        let r = &self.rect;
-        let x0 = (bbox[0] - r.x0).max(0);
-        let y0 = (bbox[1] - r.y0).max(0);
-        let (bx0, by0) = (x0 >> 3, y0 >> 3);
-        // The box's first block alone decides most lookups (a visible triangle is in front of
-        // it): the rest of the box only when it hides.
-        if zmin < at(bx0, by0) {
-            return false;
-        }
-        let x1 = (bbox[2] - r.x0).min(r.w - 1);
-        let y1 = (bbox[3] - r.y0).min(r.h - 1);
-        if x0 > x1 || y0 > y1 {
-            return false;
-        }
-        let (bx1, by1) = (x1 >> 3, y1 >> 3);
-        if bx1 - bx0 > 1 || by1 - by0 > 1 {
-            return false;
-        }
-        zmin >= at(bx1, by0).max(at(bx0, by1)).max(at(bx1, by1))
-    }
-
-    /// The nearest of the blocks' farthest depths: `hides` and `hides_box` answer no below it.
-    #[inline(always)]
-    fn near(&self) -> f32 {
-        self.near
-    }
-}
-
-impl Default for DepthBound {
-    fn default() -> DepthBound {
-        DepthBound {
-            far: f32::INFINITY,
-            near: f32::INFINITY,
-            blocks: [f32::INFINITY; MAX_BLOCKS],
-            per_row: 0,
-            rect: TileRect {
-                x0: 0,
-                y0: 0,
-                w: 0,
-                h: 0,
-            },
-            unorm: false,
-            seen: 0,
-            next: DepthBound::FIRST,
-        }
-    }
-}
-
-impl DepthBound {
-    /// Bin entries before the first refresh of a tile of more than [`DepthBound::MANY`].
-    pub const FIRST: u32 = 64;
-
-    /// A tile of at most this many entries holds few triangles, mostly large ones, and is
-    /// first refreshed after [`DepthBound::FIRST_FEW`]; its first ones may already cover
-    /// whole blocks. A tile of more holds small ones, which cover little of it after a few:
-    /// refreshed earlier, sphere_100k, stanford_bunny and grid_100k ran 1.9–2.6% more
-    /// instructions (callgrind), refreshes that hid nothing.
-    pub const MANY: usize = 64;
-
-    /// Bin entries before the first refresh of a tile of at most [`DepthBound::MANY`]. Of 4,
-    /// 8, 16, 32 and 64, 16 ran the fewest instructions on suzanne, spider and
-    /// cornell_box_sphere (16.79 against 17.19 M per frame at 64 on suzanne, whose back faces
-    /// are drawn: the SCENE_SPEC scene culls none).
-    pub const FIRST_FEW: u32 = 16;
-
-    /// The bound of a cleared tile (to `clear`, the depth format's clear value) on `rect`,
-    /// first refreshed after [`DepthBound::FIRST`] entries.
-    pub fn new(clear: f32, unorm: bool, rect: &TileRect) -> DepthBound {
-        let mut b = DepthBound::default();
-        b.reset(clear, unorm, rect, usize::MAX);
-        b
-    }
-
-    /// Starts over for a cleared tile of `entries` bin entries, as [`DepthBound::new`]; the
-    /// block array is not touched until the first refresh writes it (until then `near` is the
-    /// clear value, so no lookup reads it).
-    #[inline(always)]
-    pub fn reset(&mut self, clear: f32, unorm: bool, rect: &TileRect, entries: usize) {
-        self.far = clear;
-        self.near = clear;
-        self.rect = *rect;
-        self.unorm = unorm;
-        self.seen = 0;
-        self.next = DepthBound::first_refresh(entries);
-    }
-
-    /// Entries before the first refresh of a tile of `entries`: a tile of no more than this
-    /// is drawn without a bound.
-    #[inline(always)]
-    pub fn first_refresh(entries: usize) -> u32 {
-        if entries <= DepthBound::MANY {
-            DepthBound::FIRST_FEW
-        } else {
-            DepthBound::FIRST
-        }
-    }
-
-    /// Bin entries until the next refresh (at least 1).
-    #[inline(always)]
-    pub fn left(&self) -> usize {
-        (self.next - self.seen) as usize
-    }
-
-    /// Counts `n <= left()` more entries drawn into `raster`, refreshing the bounds from it
-    /// when they reach the next refresh.
-    #[inline(always)]
-    pub(crate) fn advance<F: F8>(&mut self, n: usize, raster: &TileRaster) {
-        self.seen += n as u32;
-        if self.seen == self.next {
-            self.next = self.next.saturating_mul(2);
-            self.refresh::<F>(raster);
-        }
-    }
-
-    /// Called outside the loop over bin entries (see `pipeline::draw_bins`), so that loop
-    /// keeps its vector registers.
-    #[inline(always)]
-    fn refresh<F: F8>(&mut self, raster: &TileRaster) {
-        let (w, h) = (self.rect.w.max(0) as usize, self.rect.h.max(0) as usize);
-        self.per_row = raster.size / LANES;
-        let n = (self.per_row * self.per_row).min(MAX_BLOCKS);
-        raster.block_max_depth::<F>(w, h, &mut self.blocks[..n]);
-        let (bw, bh) = (w.div_ceil(LANES), h.div_ceil(LANES));
-        let (mut far, mut near) = (f32::NEG_INFINITY, f32::INFINITY);
-        for row in self.blocks[..n].chunks_mut(self.per_row.max(1)).take(bh) {
-            for b in &mut row[..bw] {
-                if self.unorm {
-                    *b = b.ceil();
-                }
-                far = far.max(*b);
-                near = near.min(*b);
-            }
-        }
-        self.far = far;
-        self.near = near;
-    }
-}
-
-/// `b > a ? b : a`: the larger of two numbers (one `maxss`; `f32::max` adds a NaN test).
-#[inline(always)]
-fn above(a: f32, b: f32) -> f32 {
-    if b > a {
-        b
-    } else {
-        a
-    }
-}
+pub(crate) const ROW_EPS: f32 = 1.0 / 1024.0;
 
 /// A tile's depth and visibility buffers, `size × size`, row-major, 8 pixels per SIMD group.
 #[derive(Clone, Debug)]
 pub struct TileRaster {
-    size: usize,
+    pub(crate) size: usize,
     /// Window depth per pixel (1.0 where nothing was drawn).
     pub depth: Vec<f32x8>,
     /// Visibility id per pixel ([`NO_TRIANGLE`] where nothing was drawn), as i32 bit patterns.
@@ -278,9 +53,11 @@ pub trait AlphaTest {
     fn keep(&self, id: u32, px: i32, py: i32) -> bool;
 }
 
+#[cfg(any(test, feature = "oracle"))]
 /// For scenes without alpha-tested materials.
 pub struct NoAlphaTest;
 
+#[cfg(any(test, feature = "oracle"))]
 impl AlphaTest for NoAlphaTest {
     fn keep(&self, _: u32, _: i32, _: i32) -> bool {
         true
@@ -559,13 +336,13 @@ impl TileRaster {
 
 /// What [`walk`] calls for every 8-pixel row group with coverage: `(slot, px0, py, coverage
 /// mask, depth)`, `slot` the group's index in the tile buffers, `(px0, py)` its first pixel.
-trait Rows<F: F8> {
+pub(crate) trait Rows<F: F8> {
     fn row(&mut self, slot: usize, px0: i32, py: i32, cov: F::I, z: F);
 }
 
 /// A closure as [`Rows`] (the `wide` instance's callers; see [`DepthWrite`] for why the
 /// dispatched one is a struct).
-struct ByClosure<C>(C);
+pub(crate) struct ByClosure<C>(pub(crate) C);
 
 impl<F: F8, C: FnMut(usize, i32, i32, F::I, F)> Rows<F> for ByClosure<C> {
     #[inline(always)]
@@ -575,7 +352,7 @@ impl<F: F8, C: FnMut(usize, i32, i32, F::I, F)> Rows<F> for ByClosure<C> {
 }
 
 /// The depth test `LESS` and the depth and id writes of one triangle.
-struct DepthWrite<'a, F: F8> {
+pub(crate) struct DepthWrite<'a, F: F8> {
     depth: &'a mut [f32x8],
     vis: &'a mut [i32x8],
     id_v: F::I,
@@ -634,7 +411,13 @@ impl<F: F8> DepthWrite<'_, F> {
 /// stores where it passes, without a branch (on the coverage, the test, or a column's ends,
 /// where one mispredicted): where no lane passes they write back what was there.
 #[inline(always)]
-fn store_blind<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], id_v: F::I, cov: F::I, z: F) {
+pub(crate) fn store_blind<F: F8>(
+    d: &mut [f32; LANES],
+    v: &mut [i32; LANES],
+    id_v: F::I,
+    cov: F::I,
+    z: F,
+) {
     let old = F::new(*d);
     let pass = z.cmp_lt(old).to_bits() & cov;
     store_passed(d, v, z, id_v, pass);
@@ -642,7 +425,13 @@ fn store_blind<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], id_v: F::I, co
 
 /// Depth `z` and id `id_v` into the lanes `pass` of `d` and `v`.
 #[inline(always)]
-fn store_passed<F: F8>(d: &mut [f32; LANES], v: &mut [i32; LANES], z: F, id_v: F::I, pass: F::I) {
+pub(crate) fn store_passed<F: F8>(
+    d: &mut [f32; LANES],
+    v: &mut [i32; LANES],
+    z: F,
+    id_v: F::I,
+    pass: F::I,
+) {
     pass.to_bits().blend_into(z, d);
     pass.blend_into(id_v, v);
 }
@@ -657,7 +446,7 @@ impl<F: F8> Rows<F> for DepthWrite<'_, F> {
 /// Lanes that are covered, in front (`LESS`), and kept by the alpha test.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn depth_pass<F: F8>(
+pub(crate) fn depth_pass<F: F8>(
     z: F,
     old: F,
     cov: F::I,
@@ -682,7 +471,7 @@ fn depth_pass<F: F8>(
 
 /// Calls `f(x, y)` with the tile-local position of every set lane of group `slot`.
 #[inline(always)]
-fn each_lane<I: I8>(pass: I, slot: usize, gpr: usize, f: &mut impl FnMut(usize, usize)) {
+pub(crate) fn each_lane<I: I8>(pass: I, slot: usize, gpr: usize, f: &mut impl FnMut(usize, usize)) {
     let mut bits = pass.move_mask();
     let (y, x0) = (slot / gpr, (slot % gpr) * LANES);
     while bits != 0 {
@@ -692,88 +481,9 @@ fn each_lane<I: I8>(pass: I, slot: usize, gpr: usize, f: &mut impl FnMut(usize, 
     }
 }
 
-/// Adds 1 to `counts[y * size + x]` for every tile-local pixel the triangle covers (no depth
-/// test): the additive-blending overdraw count of the conformance tests.
-pub fn count_coverage(r: &TileRect, t: &TriSetup, size: usize, counts: &mut [u32]) {
-    if size % LANES != 0 || r.w as usize > size || r.h as usize > size || counts.len() < size * size
-    {
-        return;
-    }
-    let Some(clipped) = clip_box(r, t) else {
-        return;
-    };
-    let mut rows = ByClosure(|slot, _, _, cov: i32x8, _| {
-        let base = slot * LANES;
-        for (l, &c) in cov.to_array().iter().enumerate() {
-            counts[base + l] += (c != 0) as u32;
-        }
-    });
-    walk::<f32x8>(r, t, clipped, size / LANES, &mut rows);
-}
-
-/// Marks the tile-local pixels where triangle `t` (visibility id `id`) makes the result depend
-/// on rounding, after the tile was rasterized into `raster`:
-/// * its sample lies within `tol` sub-pixels of an edge of `t` (inside `t`, or outside by at
-///   most `tol`) and `t` is not hidden behind the tile's final depth: dEQP's *partial* pixels,
-///   whose coverage snapping may change;
-/// * `t` covers the sample but lost the depth test to a surface less than the depth precision
-///   away (32 ulp plus the plane's change over 8/256 px): a depth tie, which another exact
-///   renderer may break the other way.
-pub fn mark_partial(
-    r: &TileRect,
-    t: &TriSetup,
-    id: u32,
-    raster: &TileRaster,
-    tol: f64,
-    mask: &mut [bool],
-) {
-    let size = raster.size();
-    if r.w as usize > size || r.h as usize > size || mask.len() < size * size {
-        return;
-    }
-    let x0 = (t.bbox[0] - 1).max(r.x0);
-    let y0 = (t.bbox[1] - 1).max(r.y0);
-    let x1 = (t.bbox[2] + 1).min(r.x0 + r.w - 1);
-    let y1 = (t.bbox[3] + 1).min(r.y0 + r.h - 1);
-    // Exact edge values are sub-pixel distances times the edge length |(a, b)| in sub-pixels.
-    let scale = [0, 1, 2].map(|k| {
-        let len = ((t.a[k] as f64).powi(2) + (t.b[k] as f64).powi(2)).sqrt();
-        if len > 0.0 {
-            1.0 / len
-        } else {
-            0.0
-        }
-    });
-    let slope = (t.z.dx.abs() + t.z.dy.abs()) * 8.0 / (1u32 << t.subpixel_bits()) as f32
-        // A unorm format rounds to whole steps: values one step apart may tie.
-        + if t.flags & FLAG_UNORM_DEPTH != 0 { 1.0 } else { 0.0 };
-    for py in y0..=y1 {
-        for px in x0..=x1 {
-            let d = [0, 1, 2].map(|k| t.edge_exact(k, px, py) as f64 * scale[k]);
-            if d.iter().any(|&v| v < -tol) {
-                continue;
-            }
-            let (lx, ly) = ((px - r.x0) as usize, (py - r.y0) as usize);
-            let (vis, final_z) = (raster.vis_at(lx, ly), raster.depth_at(lx, ly));
-            let z = t.depth_at(px, py);
-            let eps = 32.0 * (final_z.next_up() - final_z) + slope;
-            let near_edge = d.iter().any(|&v| v.abs() <= tol);
-            let hit = if near_edge {
-                vis == NO_TRIANGLE || z <= final_z + eps
-            } else {
-                // Inside by more than the tolerance: a tie with the winner?
-                vis != id && vis != NO_TRIANGLE && (z - final_z).abs() <= eps
-            };
-            if hit {
-                mask[ly * size + lx] = true;
-            }
-        }
-    }
-}
-
 /// The triangle's pixel box clipped to the tile, `[x0, y0, x1, y1]` inclusive; `None` if empty.
 #[inline(always)]
-fn clip_box(r: &TileRect, t: &TriSetup) -> Option<[i32; 4]> {
+pub(crate) fn clip_box(r: &TileRect, t: &TriSetup) -> Option<[i32; 4]> {
     let b = [
         t.bbox[0].max(r.x0),
         t.bbox[1].max(r.y0),
@@ -786,7 +496,13 @@ fn clip_box(r: &TileRect, t: &TriSetup) -> Option<[i32; 4]> {
 /// Visits every 8-pixel row group of the triangle's box within the tile that has coverage
 /// ([`Rows::row`]), the tile buffers having `gpr` groups per row.
 #[inline(always)]
-fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mut impl Rows<F>) {
+pub(crate) fn walk<F: F8>(
+    r: &TileRect,
+    t: &TriSetup,
+    clipped: [i32; 4],
+    gpr: usize,
+    f: &mut impl Rows<F>,
+) {
     let [bx0, by0, bx1, by1] = clipped;
     // Edges relative to (bx0, by0); trivially accepted edges become "always 0".
     let (w, h) = ((bx1 - bx0) as i64, (by1 - by0) as i64);
@@ -879,7 +595,7 @@ fn walk<F: F8>(r: &TileRect, t: &TriSetup, clipped: [i32; 4], gpr: usize, f: &mu
 /// box rather than once per column (a box of a mid-sized triangle is two to four columns);
 /// testing an edge that is inside one column but not the whole box changes no lane, since its
 /// values there are not negative.
-struct ColumnEdges<F: F8> {
+pub(crate) struct ColumnEdges<F: F8> {
     /// The box `[bx0, by0, bx1, by1]`.
     bbox: [i32; 4],
     /// The edges at `(bx0, by0)` (an edge inside the whole box may not fit 32 bits).
@@ -958,7 +674,7 @@ impl<F: F8> ColumnEdges<F> {
 /// that is further left), its edge values stepped from row to row. The same edge values and
 /// the same depth arithmetic per pixel as [`walk`], so the same result.
 #[inline(always)]
-fn walk_column<F: F8>(
+pub(crate) fn walk_column<F: F8>(
     r: &TileRect,
     t: &TriSetup,
     e: &ColumnEdges<F>,
@@ -1055,7 +771,7 @@ fn walk_column<F: F8>(
 
 /// The rows [`walk_column`] stores into: from the column's first row on, `size`-wide rows of
 /// the tile's depth and visibility, lanes `lx .. lx + 8` of rows `py`.
-struct ColumnRows<'a, F: F8> {
+pub(crate) struct ColumnRows<'a, F: F8> {
     depth: &'a mut [f32],
     vis: &'a mut [i32],
     size: usize,
@@ -1107,7 +823,7 @@ impl<F: F8> ColumnRows<'_, F> {
 /// lanes' `c + dx · fx` of the depth plane (`zrow`): [`TriSetup::depth_at`]'s operations in
 /// its order, 8 lanes at a time.
 #[inline(always)]
-fn row_depth<F: F8>(t: &TriSetup, zrow: F, fpy: f32, unorm: bool) -> F {
+pub(crate) fn row_depth<F: F8>(t: &TriSetup, zrow: F, fpy: f32, unorm: bool) -> F {
     let fy = fpy - t.y_ref;
     let z = (zrow + F::splat(t.z.dy * fy)).clamp_num(F::splat(t.zmin), F::splat(t.zmax));
     if unorm {
@@ -1117,11 +833,22 @@ fn row_depth<F: F8>(t: &TriSetup, zrow: F, fpy: f32, unorm: bool) -> F {
     }
 }
 
+/// `b > a ? b : a`: the larger of two numbers (one `maxss`; `f32::max` adds a NaN test).
+#[inline(always)]
+pub(crate) fn above(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::setup::{setup_triangle, SetupVertex};
-    use crate::vertex::{DepthFormat, ScreenVertex, Viewport};
+    use crate::front::setup::{setup_triangle, SetupVertex};
+    use crate::front::viewport::{DepthFormat, ScreenVertex, Viewport};
+    use crate::tile::depth_bound::{DepthBound, Occlusion};
 
     fn tri(vp: &Viewport, p: [(f32, f32, f32); 3]) -> TriSetup {
         let v = [0, 1, 2].map(|i| {
@@ -1142,7 +869,7 @@ mod tests {
     #[test]
     fn simd_matches_scalar_reference() {
         let vp = Viewport::new(100, 70);
-        let grid = crate::binning::TileGrid::new(100, 70, 32);
+        let grid = crate::bins::grid::TileGrid::new(100, 70, 32);
         let tris = [
             tri(&vp, [(3.3, 2.7, 0.2), (97.1, 11.9, 0.9), (40.6, 68.2, 0.5)]),
             tri(
@@ -1205,7 +932,7 @@ mod tests {
     ) -> bool {
         let mut drawn = false;
         for &tile in tiles {
-            let grid = crate::binning::TileGrid::new(w, h, tile);
+            let grid = crate::bins::grid::TileGrid::new(w, h, tile);
             for i in 0..grid.count() {
                 let r = grid.rect(i);
                 let (want_d, want_v) = reference(&r, tile as usize, tris, far);
@@ -1408,7 +1135,7 @@ mod tests {
     #[test]
     fn nearest_fragment_wins_in_either_order() {
         let vp = Viewport::new(16, 16);
-        let r = crate::binning::TileGrid::new(16, 16, 16).rect(0);
+        let r = crate::bins::grid::TileGrid::new(16, 16, 16).rect(0);
         let near = tri(&vp, [(0.0, 0.0, 0.3), (16.0, 0.0, 0.3), (0.0, 16.0, 0.3)]);
         let far = tri(&vp, [(0.0, 0.0, 0.6), (16.0, 0.0, 0.6), (0.0, 16.0, 0.6)]);
         for order in [[(0u32, &near), (1, &far)], [(1, &far), (0, &near)]] {

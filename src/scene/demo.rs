@@ -1,10 +1,13 @@
 //! The built-in demo scene, made in code so a fresh checkout can render something without any
 //! model files: a textured ground plane, objects of different materials, coloured point lights.
 
-use crate::camera::Camera;
-use crate::scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder, Texture};
-use glam::{Vec2, Vec3};
 use std::f32::consts::{PI, TAU};
+
+use glam::{Vec2, Vec3};
+
+use crate::camera::Camera;
+use crate::scene::texture::Texture;
+use crate::scene::{DirectionalLight, Lights, Material, PointLight, Scene, SceneBuilder};
 
 /// Adds a UV sphere with smooth normals.
 pub fn add_sphere(b: &mut SceneBuilder, c: Vec3, r: f32, slices: u32, stacks: u32, mat: u32) {

@@ -5,75 +5,15 @@
 //! no texture coordinates → no texcoord interpolation, no textures → no albedo channel, one
 //! material → no material-id channel.
 
-use crate::error::{invalid, Result};
-use crate::limits;
+pub mod demo;
+pub(crate) mod obj;
+pub(crate) mod texture;
+
 use glam::{Vec2, Vec3};
 
-/// An 8-bit RGBA texture, stored top row first, colour channels sRGB-encoded.
-///
-/// Build it with [`Texture::new`]. Its mip chain ([`Texture::mip_levels`]) is derived from
-/// `texels` the first time it is needed (a [`crate::texture::Filter::Mip`] frame) and kept with
-/// the texture; after editing the fields of a texture that was rendered with mip-mapping, call
-/// [`Texture::invalidate_mips`].
-#[derive(Clone, Debug)]
-pub struct Texture {
-    /// Width in texels (at least 1).
-    pub width: u32,
-    /// Height in texels (at least 1).
-    pub height: u32,
-    /// `width * height` texels, RGBA, row 0 = the image's top row.
-    pub texels: Vec<[u8; 4]>,
-    /// Where it came from, for messages.
-    pub name: String,
-    /// Mip levels 1.., built on first use.
-    mips: crate::texture::MipCache,
-}
-
-impl Texture {
-    /// Wraps texels; fails if the size does not match or is zero or too large.
-    pub fn new(width: u32, height: u32, texels: Vec<[u8; 4]>, name: &str) -> Result<Texture> {
-        if width == 0 || height == 0 {
-            return Err(invalid!("texture {name}: size {width}x{height} is empty"));
-        }
-        if width > limits::MAX_TEXTURE_DIM || height > limits::MAX_TEXTURE_DIM {
-            return Err(invalid!(
-                "texture {name}: {width}x{height} exceeds {}",
-                limits::MAX_TEXTURE_DIM
-            ));
-        }
-        if texels.len() != width as usize * height as usize {
-            return Err(invalid!(
-                "texture {name}: {} texels for {width}x{height}",
-                texels.len()
-            ));
-        }
-        Ok(Texture {
-            width,
-            height,
-            texels,
-            name: name.to_string(),
-            mips: Default::default(),
-        })
-    }
-
-    /// Mip levels 1.. down to 1×1 (level 0 is the texture itself): box-filtered in linear
-    /// colour, see [`crate::texture::sample_mip`]. Built on the first call and kept (a clone
-    /// copies it); empty for a 1×1 texture.
-    pub fn mip_levels(&self) -> &[crate::texture::MipLevel] {
-        self.mips.get(self)
-    }
-
-    /// Drops the mip chain so that the next [`Texture::mip_levels`] rebuilds it from the current
-    /// texels (needed only after editing the fields of a texture already mip-mapped).
-    pub fn invalidate_mips(&mut self) {
-        self.mips = Default::default();
-    }
-
-    /// True when some texel's alpha is below 255 (so the texture can cut holes).
-    pub fn has_alpha(&self) -> bool {
-        self.texels.iter().any(|t| t[3] < 255)
-    }
-}
+use crate::error::{invalid, Result};
+use crate::limits;
+use crate::scene::texture::Texture;
 
 /// Index of a texture in [`Scene::textures`].
 pub type TextureId = u32;

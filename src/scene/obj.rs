@@ -24,12 +24,15 @@
 //! cannot tell a corner without a normal index from one with. It stays as a dev-dependency
 //! that the tests compare this loader against on well-formed files.)
 
-use crate::error::{Error, Result};
-use crate::limits;
-use crate::scene::{Bounds, Lights, Material, Scene, SceneBuilder, Texture, TextureId};
-use glam::{Vec2, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3};
+
+use crate::error::{Error, Result};
+use crate::io::{load_texture, read_regular_file};
+use crate::limits;
+use crate::scene::{Bounds, Lights, Material, Scene, SceneBuilder, TextureId};
 
 /// What to load besides geometry.
 #[derive(Clone, Debug)]
@@ -83,7 +86,7 @@ pub fn parse_obj(bytes: &[u8], name: &Path, base: &Path, opts: &LoadOptions) -> 
 }
 
 /// Turns UTF-16 (with BOM) into UTF-8, strips a UTF-8 BOM, rejects other binary data.
-fn decode_text<'a>(bytes: &'a [u8], name: &Path) -> Result<std::borrow::Cow<'a, [u8]>> {
+pub(crate) fn decode_text<'a>(bytes: &'a [u8], name: &Path) -> Result<std::borrow::Cow<'a, [u8]>> {
     let utf16 = |le: bool| -> Result<std::borrow::Cow<'a, [u8]>> {
         let units = bytes[2..].chunks_exact(2).map(|c| {
             if le {
@@ -105,7 +108,7 @@ fn decode_text<'a>(bytes: &'a [u8], name: &Path) -> Result<std::borrow::Cow<'a, 
     }
 }
 
-fn check_binary<'a>(b: &'a [u8], name: &Path) -> Result<&'a [u8]> {
+pub(crate) fn check_binary<'a>(b: &'a [u8], name: &Path) -> Result<&'a [u8]> {
     if let Some(pos) = b.iter().position(|&c| c == 0) {
         let line = b[..pos].iter().filter(|&&c| c == b'\n').count() + 1;
         return Err(Error::Parse {
@@ -120,20 +123,20 @@ fn check_binary<'a>(b: &'a [u8], name: &Path) -> Result<&'a [u8]> {
 }
 
 /// Splits a line into whitespace-separated tokens after stripping a `#` comment.
-fn tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
+pub(crate) fn tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
     let end = line.iter().position(|&c| c == b'#').unwrap_or(line.len());
     line[..end]
         .split(|c| c.is_ascii_whitespace())
         .filter(|t| !t.is_empty())
 }
 
-fn parse_f32(t: &[u8]) -> Option<f32> {
+pub(crate) fn parse_f32(t: &[u8]) -> Option<f32> {
     std::str::from_utf8(t).ok()?.parse::<f32>().ok()
 }
 
 /// Counts occurrences of one kind of problem and keeps the first line it happened on.
 #[derive(Default)]
-struct Warnings {
+pub(crate) struct Warnings {
     kinds: Vec<(String, usize, usize)>,
 }
 
@@ -161,16 +164,16 @@ impl Warnings {
 
 /// One MTL material before its textures are loaded.
 #[derive(Clone, Debug)]
-struct MtlRecord {
+pub(crate) struct MtlRecord {
     mat: Material,
     diffuse_map: Option<PathBuf>,
     alpha_map: Option<PathBuf>,
     has_d: bool,
 }
 
-const NONE: u32 = u32::MAX;
+pub(crate) const NONE: u32 = u32::MAX;
 
-struct ObjParser<'a> {
+pub(crate) struct ObjParser<'a> {
     name: &'a Path,
     base: &'a Path,
     opts: &'a LoadOptions,
@@ -499,7 +502,7 @@ impl<'a> ObjParser<'a> {
 }
 
 /// The bytes after the keyword, trimmed (names may contain spaces).
-fn rest_of_line(line: &[u8], kw_len: usize) -> Vec<u8> {
+pub(crate) fn rest_of_line(line: &[u8], kw_len: usize) -> Vec<u8> {
     let end = line.iter().position(|&c| c == b'#').unwrap_or(line.len());
     let start = line
         .iter()
@@ -513,13 +516,13 @@ fn rest_of_line(line: &[u8], kw_len: usize) -> Vec<u8> {
 }
 
 /// MTL files from Windows tools use `\` and `.\`; turn them into a native relative path.
-fn native_path(p: &[u8]) -> PathBuf {
+pub(crate) fn native_path(p: &[u8]) -> PathBuf {
     let s = String::from_utf8_lossy(p).replace('\\', "/");
     let s = s.strip_prefix("./").unwrap_or(&s);
     PathBuf::from(s)
 }
 
-fn parse_mtl(text: &[u8], dir: &Path, path: &Path, w: &mut Warnings) -> Vec<MtlRecord> {
+pub(crate) fn parse_mtl(text: &[u8], dir: &Path, path: &Path, w: &mut Warnings) -> Vec<MtlRecord> {
     let mut out: Vec<MtlRecord> = Vec::new();
     let bad = |w: &mut Warnings, ln: usize, kw: &[u8]| {
         w.add(
@@ -608,7 +611,7 @@ fn parse_mtl(text: &[u8], dir: &Path, path: &Path, w: &mut Warnings) -> Vec<MtlR
 }
 
 /// The file name of a `map_*` statement after its options (`-s 1 1 1`, `-bm 0.5`, ...).
-fn map_file(line: &[u8], kw_len: usize) -> Option<Vec<u8>> {
+pub(crate) fn map_file(line: &[u8], kw_len: usize) -> Option<Vec<u8>> {
     let rest = rest_of_line(line, kw_len);
     let toks: Vec<&[u8]> = tokens(&rest).collect();
     let mut i = 0;
@@ -629,60 +632,4 @@ fn map_file(line: &[u8], kw_len: usize) -> Option<Vec<u8>> {
         }
     }
     (i < toks.len()).then(|| toks[i..].join(&b' '))
-}
-
-/// Reads a file that must be a regular file of at most `max` bytes: a name in a hostile OBJ or
-/// MTL may point at `/dev/zero`, a FIFO or a huge file, and must not hang or exhaust memory.
-pub fn read_regular_file(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
-    use std::io::{Error as IoError, ErrorKind, Read};
-    let f = std::fs::File::open(path)?;
-    let meta = f.metadata()?;
-    if !meta.is_file() {
-        return Err(IoError::new(ErrorKind::InvalidInput, "not a regular file"));
-    }
-    if meta.len() > max {
-        return Err(IoError::new(
-            ErrorKind::InvalidInput,
-            format!("{} bytes exceed the limit of {max}", meta.len()),
-        ));
-    }
-    let mut buf = Vec::with_capacity(meta.len() as usize);
-    f.take(max + 1).read_to_end(&mut buf)?;
-    if buf.len() as u64 > max {
-        return Err(IoError::new(
-            ErrorKind::InvalidInput,
-            "file grew past the limit",
-        ));
-    }
-    Ok(buf)
-}
-
-/// Decodes an image file into a texture, refusing images beyond [`limits::MAX_TEXTURE_DIM`].
-pub fn load_texture(path: &Path) -> Result<Texture> {
-    let img_err = |m: String| Error::Image {
-        path: path.to_path_buf(),
-        message: m,
-    };
-    let bytes = read_regular_file(path, limits::MAX_IMAGE_FILE_BYTES).map_err(|e| Error::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })?;
-    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| Error::Io {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
-    let mut lim = image::Limits::default();
-    lim.max_image_width = Some(limits::MAX_TEXTURE_DIM);
-    lim.max_image_height = Some(limits::MAX_TEXTURE_DIM);
-    lim.max_alloc = Some(1 << 30);
-    reader.limits(lim);
-    let img = reader
-        .decode()
-        .map_err(|e| img_err(e.to_string()))?
-        .to_rgba8();
-    let (w, h) = img.dimensions();
-    let texels: Vec<[u8; 4]> = img.pixels().map(|p| p.0).collect();
-    Texture::new(w, h, texels, &path.display().to_string())
 }

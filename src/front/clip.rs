@@ -26,9 +26,10 @@
 //! requires inputs up to ±FLT_MAX/16 to never produce NaN or Inf). A vertex whose f32 clip
 //! coordinates overflowed is re-transformed in f64 by the caller.
 
-use crate::limits::MAX_CLIPPED_VERTICES;
-use crate::vertex::Viewport;
 use glam::{DVec3, DVec4};
+
+use crate::front::viewport::{plane_distance, Viewport, CLIP_ORDER};
+use crate::limits::MAX_CLIPPED_VERTICES;
 
 /// A polygon vertex: clip-space position and weights of the source triangle's corners.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,7 +50,7 @@ pub struct Polygon {
 }
 
 /// Room for the intermediate polygons; more than [`MAX_CLIPPED_VERTICES`] is dropped at the end.
-const CAP: usize = 16;
+pub(crate) const CAP: usize = 16;
 
 impl Default for Polygon {
     fn default() -> Self {
@@ -76,27 +77,6 @@ impl Polygon {
         (1..v.len().saturating_sub(1)).map(move |i| [v[0], v[i], v[i + 1]])
     }
 }
-
-/// The planes in their fixed order: near, far, left, right, bottom, top. Signed distance,
-/// inside when `>= 0`. The vertex phase's outcode is defined by the same expressions.
-#[inline]
-pub fn plane_distance(plane: usize, c: DVec4, gx: f64, gy: f64) -> f64 {
-    match plane {
-        0 => c.z + c.w,
-        1 => c.w - c.z,
-        2 => c.x + gx * c.w,
-        3 => gx * c.w - c.x,
-        4 => c.y + gy * c.w,
-        _ => gy * c.w - c.y,
-    }
-}
-
-/// Number of clip planes.
-pub const PLANES: usize = 6;
-
-/// The order the clipper applies the planes in: the guard-band sides first, near and far last, so
-/// the near and far cuts (which put vertices exactly on their plane) are not moved by rounding.
-pub const CLIP_ORDER: [usize; PLANES] = [2, 3, 4, 5, 0, 1];
 
 /// Clips a triangle; returns false if nothing is left (or the input is not finite).
 pub fn clip_triangle(tri: [DVec4; 3], vp: &Viewport, out: &mut Polygon) -> bool {

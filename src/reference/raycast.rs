@@ -15,9 +15,10 @@
 //! The hit's barycentric weights are exact perspective-correct weights, so the caster fills the
 //! same g-buffer and runs the same deferred shading as the rasterizer: images compare 1:1.
 
-use crate::scene::Scene;
-use crate::texture::sample_bilinear;
 use glam::{DVec3, Vec3};
+
+use crate::scene::texture::sample_bilinear;
+use crate::scene::Scene;
 
 /// A BVH node: a box and either two children (`count == 0`, left child at `first`, right at
 /// `first + 1`) or `count` triangles from `first` in [`Bvh::order`].
@@ -385,7 +386,7 @@ impl Ray {
 
 /// False when the hit lands on a cut-out texel (alpha below 0.5) of a `map_d` material.
 ///
-/// Always bilinear, whatever [`crate::texture::Filter`] the frame uses (as the rasterizer's
+/// Always bilinear, whatever [`crate::scene::texture::Filter`] the frame uses (as the rasterizer's
 /// alpha test is): the cut-out decision is a coverage test, not a colour, so it must stay the
 /// same edge in every renderer and filter; a mip-mapped alpha would thin or thicken cut-outs
 /// with distance.

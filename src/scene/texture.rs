@@ -2,10 +2,13 @@
 //! ([`Filter`]) with wrap-around addressing, sRGB decoding of colour texels, and the output
 //! transfer functions.
 
-use crate::scene::Texture;
-use crate::simd::{F8, I8};
-use glam::{Vec2, Vec4};
 use std::sync::OnceLock;
+
+use glam::{Vec2, Vec4};
+
+use crate::error::{invalid, Result};
+use crate::limits;
+use crate::simd::{F8, I8};
 
 /// sRGB-encoded byte → linear value.
 pub fn srgb_to_linear_table() -> &'static [f32; 256] {
@@ -420,6 +423,72 @@ pub fn sample_mip(t: &Texture, uv: Vec2, lod: f32) -> Vec4 {
     }
 }
 
+/// An 8-bit RGBA texture, stored top row first, colour channels sRGB-encoded.
+///
+/// Build it with [`Texture::new`]. Its mip chain ([`Texture::mip_levels`]) is derived from
+/// `texels` the first time it is needed (a [`crate::scene::texture::Filter::Mip`] frame) and kept with
+/// the texture; after editing the fields of a texture that was rendered with mip-mapping, call
+/// [`Texture::invalidate_mips`].
+#[derive(Clone, Debug)]
+pub struct Texture {
+    /// Width in texels (at least 1).
+    pub width: u32,
+    /// Height in texels (at least 1).
+    pub height: u32,
+    /// `width * height` texels, RGBA, row 0 = the image's top row.
+    pub texels: Vec<[u8; 4]>,
+    /// Where it came from, for messages.
+    pub name: String,
+    /// Mip levels 1.., built on first use.
+    mips: crate::scene::texture::MipCache,
+}
+
+impl Texture {
+    /// Wraps texels; fails if the size does not match or is zero or too large.
+    pub fn new(width: u32, height: u32, texels: Vec<[u8; 4]>, name: &str) -> Result<Texture> {
+        if width == 0 || height == 0 {
+            return Err(invalid!("texture {name}: size {width}x{height} is empty"));
+        }
+        if width > limits::MAX_TEXTURE_DIM || height > limits::MAX_TEXTURE_DIM {
+            return Err(invalid!(
+                "texture {name}: {width}x{height} exceeds {}",
+                limits::MAX_TEXTURE_DIM
+            ));
+        }
+        if texels.len() != width as usize * height as usize {
+            return Err(invalid!(
+                "texture {name}: {} texels for {width}x{height}",
+                texels.len()
+            ));
+        }
+        Ok(Texture {
+            width,
+            height,
+            texels,
+            name: name.to_string(),
+            mips: Default::default(),
+        })
+    }
+
+    /// Mip levels 1.. down to 1×1 (level 0 is the texture itself): box-filtered in linear
+    /// colour, see [`crate::scene::texture::sample_mip`]. Built on the first call and kept (a clone
+    /// copies it); empty for a 1×1 texture.
+    pub fn mip_levels(&self) -> &[crate::scene::texture::MipLevel] {
+        self.mips.get(self)
+    }
+
+    /// Drops the mip chain so that the next [`Texture::mip_levels`] rebuilds it from the current
+    /// texels (needed only after editing the fields of a texture already mip-mapped).
+    pub fn invalidate_mips(&mut self) {
+        self.mips = Default::default();
+    }
+
+    /// True when some texel's alpha is below 255 (so the texture can cut holes).
+    pub fn has_alpha(&self) -> bool {
+        self.texels.iter().any(|t| t[3] < 255)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -581,14 +650,14 @@ mod tests {
             .unwrap()
             .mip_levels()
             .is_empty());
-        let big = crate::demo::checker(64, 8, [230, 230, 230], [20, 20, 20]);
+        let big = crate::scene::demo::checker(64, 8, [230, 230, 230], [20, 20, 20]);
         assert_eq!(big.mip_levels().len(), 6);
         assert_eq!(big.mip_levels()[5].texels.len(), 1);
     }
 
     #[test]
     fn mip_sampling_blends_levels_and_is_bilinear_when_magnified() {
-        let t = crate::demo::checker(16, 4, [255, 255, 255], [0, 0, 0]);
+        let t = crate::scene::demo::checker(16, 4, [255, 255, 255], [0, 0, 0]);
         for uv in [
             Vec2::new(0.1, 0.2),
             Vec2::new(0.77, 0.4),

@@ -1,0 +1,4 @@
+//! TODO doc: bins
+
+pub(crate) mod chunk;
+pub(crate) mod grid;
