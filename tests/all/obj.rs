@@ -3,6 +3,7 @@
 
 mod support;
 use std::path::Path;
+
 use support::*;
 use tegula::glam::Vec3;
 use tegula::obj::parse_obj;

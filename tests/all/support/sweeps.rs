@@ -4,13 +4,14 @@
 //! charts in the README).
 #![allow(dead_code)]
 
-use super::naive;
 use glam::{DVec3, Vec3};
 use tegula::scene::DirectionalLight;
 use tegula::{
     Camera, DepthFormat, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer, Scene,
     SceneBuilder,
 };
+
+use super::naive;
 
 /// Target size of every sweep (small: the naive rasterizer is slow and the sweeps many).
 pub const W: u32 = 160;

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
+
 use tegula::{Camera, Encoding, Framebuffer, LoadOptions, RenderOptions, Renderer, Scene};
 
 /// Where the shared models are: `$TEGULA_MODELS`, else `../shared/models` next to the checkout.
