@@ -5,7 +5,8 @@ Each file under src/ (but the binary's, src/main.rs and src/bin/) is one module,
 (src/tile/raster.rs -> tile::raster, src/tile/mod.rs -> tile). Every `crate::a::b::…` and
 `super::…` path in its code (comments, doc comments and the `#[cfg(test)]` module at its end are
 skipped, as are `use crate::{…}` groups' items, each resolved on its own) is an edge to the longest
-module that path names. The crate root (lib.rs) is skipped: it only declares modules and the
+module that path names (`$crate::` paths in a macro's body are skipped: they resolve where
+the macro expands). The crate root (lib.rs) is skipped: it only declares modules and the
 `pub use` list. Prints every strongly connected group of two or more modules and exits 1 if any.
 
 usage: .ci/import_cycles.py [SRC_DIR]
@@ -74,7 +75,7 @@ edges = {m: set() for m in modules}
 for mod, path in modules.items():
     here = mod.split("::")
     text = expand_groups(code_of(path))
-    for m in re.finditer(r"\b((?:crate|super)(?:::(?:super|\w+))+)", text):
+    for m in re.finditer(r"(?<!\$)\b((?:crate|super)(?:::(?:super|\w+))+)", text):
         parts = m.group(1).split("::")
         if parts[0] == "crate":
             parts = parts[1:]

@@ -46,63 +46,22 @@ pub(crate) struct FrontParams<'a> {
     /// nothing.
     pub(crate) batch: bool,
     /// The build of the front end to run (what the CPU has and the options allow).
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(crate) level: Level,
     /// Flat frames ([`flat_frame`]): the colours of the triangles binned by reference are
     /// computed here, eight per shader call, rather than in every tile that draws them.
     pub(crate) colors: Option<FlatColors<'a>>,
 }
 
-pub(crate) fn front_end(
-    chunk: &mut ChunkBins,
-    scene: &Scene,
-    range: std::ops::Range<usize>,
-    v: &Vertices,
-    fp: &FrontParams<'_>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    match fp.level {
-        // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
-        // found every feature its entry point is compiled for.
-        Level::Avx512 => return unsafe { front_end_avx512(chunk, scene, range, v, fp) },
-        // SAFETY: as above.
-        Level::Avx2 => return unsafe { front_end_avx2(chunk, scene, range, v, fp) },
-        Level::Baseline => {}
-    }
-    front_end_impl::<wide::f32x8>(chunk, scene, range, v, fp)
-}
-
-/// [`front_end`] compiled for the AVX2 tier (with the set-up functions inlined into it), in
-/// AVX2 lanes.
-///
-/// # Safety
-/// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
-pub(crate) unsafe fn front_end_avx2(
-    chunk: &mut ChunkBins,
-    scene: &Scene,
-    range: std::ops::Range<usize>,
-    v: &Vertices,
-    fp: &FrontParams<'_>,
-) {
-    front_end_impl::<crate::simd::avx2::F>(chunk, scene, range, v, fp)
-}
-
-/// [`front_end`] compiled for the AVX-512 tier, in AVX2 lanes.
-///
-/// # Safety
-/// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
-pub(crate) unsafe fn front_end_avx512(
-    chunk: &mut ChunkBins,
-    scene: &Scene,
-    range: std::ops::Range<usize>,
-    v: &Vertices,
-    fp: &FrontParams<'_>,
-) {
-    front_end_impl::<crate::simd::avx2::F512>(chunk, scene, range, v, fp)
+crate::simd::dispatch! {
+    /// The front end of one chunk: source triangles `range` validated, classified, set up and
+    /// binned into `chunk`, in the build `fp.level` names (see [`front_end_impl`]).
+    pub(crate) fn front_end(
+        chunk: &mut ChunkBins,
+        scene: &Scene,
+        range: std::ops::Range<usize>,
+        v: &Vertices,
+        fp: &FrontParams<'_>,
+    ) = front_end_impl, level: fp.level;
 }
 
 /// The front end over `range`, in the lanes `F`: eight triangles at a time, classified together

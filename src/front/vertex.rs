@@ -14,7 +14,7 @@ use crate::front::viewport::{
 use crate::limits::GUARD_BAND_PX;
 #[cfg(test)]
 use crate::limits::SUBPIXEL_ONE;
-use crate::simd::{Level, F8, I8};
+use crate::simd::{F8, I8};
 
 /// The vertex phase's output, reused across frames.
 #[derive(Default, Debug)]
@@ -60,54 +60,11 @@ pub(crate) struct Batch<'a> {
     o: &'a mut [u8],
 }
 
-/// [`transform_batch`] in the build of `level` (one [`crate::simd::Simd::level`] returned).
-pub(crate) fn transform_batch_at(level: Level, b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport) {
-    #[cfg(target_arch = "x86_64")]
-    match level {
-        // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
-        // found every feature its entry point is compiled for.
-        Level::Avx512 => return unsafe { transform_batch_avx512(b, eye, m, vp) },
-        // SAFETY: as above.
-        Level::Avx2 => return unsafe { transform_batch_avx2(b, eye, m, vp) },
-        Level::Baseline => {}
-    }
-    let _ = level;
-    transform_batch(b, eye, m, vp)
-}
-
-/// [`transform_batch`] in AVX2 lanes.
-///
-/// # Safety
-/// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
-pub(crate) unsafe fn transform_batch_avx2(
-    b: Batch<'_>,
-    eye: Vec3,
-    eye_rel_clip: &Mat4,
-    vp: &Viewport,
-) {
-    transform_batch_v::<crate::simd::avx2::F>(b, eye, eye_rel_clip, vp)
-}
-
-/// [`transform_batch`] in AVX2 lanes, compiled for the AVX-512 tier.
-///
-/// # Safety
-/// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
-pub(crate) unsafe fn transform_batch_avx512(
-    b: Batch<'_>,
-    eye: Vec3,
-    eye_rel_clip: &Mat4,
-    vp: &Viewport,
-) {
-    transform_batch_v::<crate::simd::avx2::F512>(b, eye, eye_rel_clip, vp)
-}
-
-#[inline(always)]
-pub(crate) fn transform_batch(b: Batch<'_>, eye: Vec3, eye_rel_clip: &Mat4, vp: &Viewport) {
-    transform_batch_v::<wide::f32x8>(b, eye, eye_rel_clip, vp)
+crate::simd::dispatch! {
+    /// Transforms one batch (see [`transform_batch_v`]) in the build of `level` (one
+    /// [`crate::simd::Simd::level`] returned).
+    pub(crate) fn transform_batch_at(level: Level, b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &Viewport)
+        = transform_batch_v;
 }
 
 /// One vertex of [`transform_batch`], scalar: the reference the 8-wide path equals, and the

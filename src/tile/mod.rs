@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use crate::bins::grid::TileRect;
 use crate::options::Shading;
-use crate::simd::{Level, F8};
+use crate::simd::F8;
 use crate::tile::draw::{draw_bins, DrawDepth};
 use crate::tile::forward::{forward_tile, transparent_pass};
 use crate::tile::resolve::{accumulate, average, resolve_depth};
@@ -24,41 +24,12 @@ use crate::tile::shade::{shade_tile, tile_depth_range};
 use crate::tile::window::{TileTarget, TileWindow};
 use crate::tile::worker::{TileCtx, TileWorker};
 
-/// The tile phase of one tile: per sample position the opaque pass (deferred or forward) and
-/// the transparent pass, then the resolve.
-pub(crate) fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
-    #[cfg(target_arch = "x86_64")]
-    match c.level {
-        // SAFETY: `Simd::level` returns a level only where `has_avx512()` / `has_avx2()`
-        // found every feature its entry point is compiled for.
-        Level::Avx512 => return unsafe { run_tile_avx512(wk, tt, c) },
-        // SAFETY: as above.
-        Level::Avx2 => return unsafe { run_tile_avx2(wk, tt, c) },
-        Level::Baseline => {}
-    }
-    run_tile_v::<wide::f32x8>(wk, tt, c)
-}
-
-/// [`run_tile`] with the AVX2 lanes: the whole tile phase is inlined into this one function,
-/// so all of it is compiled for the AVX2 tier.
-///
-/// # Safety
-/// The CPU must have the AVX2 tier's features ([`crate::simd::has_avx2`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
-pub(crate) unsafe fn run_tile_avx2(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
-    run_tile_v::<crate::simd::avx2::F>(wk, tt, c)
-}
-
-/// [`run_tile_avx2`] compiled for the AVX-512 tier: the same 8-lane kernels with 32 vector
-/// registers and mask registers.
-///
-/// # Safety
-/// The CPU must have the AVX-512 tier's features ([`crate::simd::has_avx512`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
-pub(crate) unsafe fn run_tile_avx512(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>) {
-    run_tile_v::<crate::simd::avx2::F512>(wk, tt, c)
+crate::simd::dispatch! {
+    /// The tile phase of one tile: per sample position the opaque pass (deferred or forward)
+    /// and the transparent pass, then the resolve. The whole tile phase is inlined into each
+    /// tier's entry point, so all of it is compiled for that tier.
+    pub(crate) fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>)
+        = run_tile_v, level: c.level;
 }
 
 /// [`run_tile`] in the lanes `F`.

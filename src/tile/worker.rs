@@ -86,7 +86,6 @@ pub(crate) struct TileCtx<'a> {
     /// Counters summed over the frame's tiles.
     pub(crate) counters: &'a TileCounters,
     /// The instance of the tile kernels to run (what the CPU has and the options allow).
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(crate) level: Level,
 }
 
