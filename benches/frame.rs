@@ -4,8 +4,7 @@
 //! `cargo bench --bench frame` (or `-- --quick`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use tegula::scene::SceneBuilder;
-use tegula::{Camera, Framebuffer, Lights, RenderOptions, Renderer};
+use tegula::{Camera, Framebuffer, Lights, RenderOptions, Renderer, SceneBuilder};
 
 fn sphere(tris_target: u32) -> tegula::Scene {
     let mut b = SceneBuilder::new();

@@ -1,11 +1,11 @@
 //! The stability sweeps as charts: `cargo bench --bench sweeps` writes `docs/sweep-*.svg`
 //! (shown in the README) and prints the numbers. The functions are the ones
-//! `tests/sweeps.rs` asserts on; the naive float rasterizer is the baseline.
+//! `tests/all/sweeps.rs` asserts on; the naive float rasterizer is the baseline.
 
-#[path = "../src/chart.rs"]
+#[path = "../src/bin/tegula/chart.rs"]
 #[allow(dead_code, unused_imports)]
 mod chart;
-#[path = "../tests/support/mod.rs"]
+#[path = "../tests/all/support/mod.rs"]
 mod support;
 
 use chart::{Chart, Series, Style};

@@ -6,12 +6,12 @@
 //! Models come from `../shared/models` (or `$TEGULA_MODELS`) when present, else from the
 //! committed test models.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::path::PathBuf;
 use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use tegula::glam::Vec3;
-use tegula::scene::SceneBuilder;
-use tegula::{Camera, Framebuffer, Lights, RenderOptions, Renderer, Scene};
+use tegula::{Camera, Framebuffer, Lights, RenderOptions, Renderer, Scene, SceneBuilder};
 
 fn model(rel: &str) -> Option<Scene> {
     let shared = std::env::var("TEGULA_MODELS")

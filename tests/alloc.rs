@@ -1,6 +1,10 @@
 //! A renderer keeps its buffers across frames: once warm, a frame allocates only the per-frame
 //! lists that borrow the caller's target (every tile's colour and depth row slices, and the
 //! tiles).
+//!
+//! Its own test binary, not a module of `tests/all/`: the counting allocator below is global to
+//! the process, and the frames it measures run on the renderer's worker threads, so the count
+//! cannot be told apart from the allocations of other tests running at the same time.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -26,9 +30,10 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+// The shared helpers of the main test binary (tests/all/).
+#[path = "all/support/mod.rs"]
 mod support;
-use tegula::pipeline::Shading;
-use tegula::{Framebuffer, RenderOptions, Renderer};
+use tegula::{Framebuffer, RenderOptions, Renderer, Shading};
 
 /// The allocation counter is global: tests that read it run one at a time.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());

@@ -1,6 +1,6 @@
 //! The `tegula` binary: the README's demo command, bench output, and clean failures.
 
-mod support;
+use crate::support;
 use std::process::Command;
 
 fn tegula() -> Command {

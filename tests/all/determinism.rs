@@ -1,7 +1,6 @@
 //! The output never depends on the thread count or the tile size: same input, same bytes.
 
-mod support;
-use support::*;
+use crate::support::*;
 
 fn check(scene: &tegula::Scene, cam: &tegula::Camera, w: u32, h: u32) {
     let base = render(scene, cam, w, h, 1, 64);

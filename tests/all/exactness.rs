@@ -1,11 +1,11 @@
 //! Exactness: the rasterization rules, shown against the ray-cast reference and exact oracles.
 
-mod support;
-use support::*;
-use tegula::compare::compare;
+use crate::support::*;
 use tegula::glam::{Vec2, Vec3};
-use tegula::scene::SceneBuilder;
-use tegula::{Bvh, Camera, Encoding, Framebuffer, Lights, RenderOptions, Renderer, Scene};
+use tegula::{
+    compare, Bvh, Camera, Encoding, Framebuffer, Lights, RenderOptions, Renderer, Scene,
+    SceneBuilder,
+};
 
 const TOL_PX: f64 = 1.0 / 256.0;
 
@@ -19,7 +19,7 @@ fn renderer(encoding: Encoding) -> Renderer {
 }
 
 struct Outcome {
-    cmp: tegula::compare::Comparison,
+    cmp: tegula::Comparison,
     /// Largest depth error relative to the allowance `32 ulp + 8 · slope / 256`.
     depth_ratio: f64,
 }
@@ -441,7 +441,7 @@ fn far_from_the_origin_renders_like_at_the_origin() {
         let back = |q: Vec3| (q.as_dvec3() - t.as_dvec3()).as_vec3();
         let mut reference = base.clone();
         reference.positions = far_pos.iter().map(|&q| back(q)).collect();
-        reference.normals = tegula::scene::Normals::PerTriangle(tegula::scene::face_normals(
+        reference.normals = tegula::Normals::PerTriangle(tegula::face_normals(
             &reference.positions,
             &reference.triangles,
         ));

@@ -2,13 +2,12 @@
 //! textures, leaves magnified ones bit-identical to bilinear, and keeps forward == deferred and
 //! thread-count determinism.
 
-mod support;
-use support::{checker_ground, differing_pixels, render_with, unlit};
+use crate::support::{checker_ground, differing_pixels, render_with, unlit};
 use tegula::glam::{Vec2, Vec3};
-use tegula::pipeline::Shading;
-use tegula::scene::SceneBuilder;
-use tegula::texture::{srgb_to_linear_table, Filter};
-use tegula::{Camera, Encoding, Framebuffer, Material, RenderOptions, Scene};
+use tegula::oracle::srgb_to_linear_table;
+use tegula::{
+    Camera, Encoding, Filter, Framebuffer, Material, RenderOptions, Scene, SceneBuilder, Shading,
+};
 
 const LIGHT: [u8; 3] = [230, 230, 230];
 const DARK: [u8; 3] = [20, 20, 20];

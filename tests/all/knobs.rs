@@ -1,15 +1,11 @@
 //! The speed/accuracy knobs: sub-pixel bits, depth formats, multisampling, and the supersampled
 //! ray-cast reference they are measured against.
 
-mod support;
-
+use crate::support::*;
 use glam::{Vec2, Vec3};
-use support::*;
-use tegula::pipeline::Shading;
-use tegula::scene::DirectionalLight;
 use tegula::{
-    Bvh, Camera, DepthFormat, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer,
-    SceneBuilder,
+    Bvh, Camera, DepthFormat, DirectionalLight, Encoding, Framebuffer, Lights, Material,
+    RenderOptions, Renderer, SceneBuilder, Shading,
 };
 
 fn base() -> RenderOptions {
@@ -414,7 +410,7 @@ fn knob_errors_against_the_reference_move_the_right_way() {
         .unwrap();
     let err = |o: RenderOptions| {
         let fb = render_with(&s, &c, w, h, o.clone());
-        tegula::compare::reference_error(&fb, o.depth, &c, &reference, &view).unwrap()
+        tegula::reference_error(&fb, o.depth, &c, &reference, &view).unwrap()
     };
     let d = err(base());
     let msaa = err(RenderOptions {
@@ -484,7 +480,7 @@ fn the_full_gbuffer_costs_bytes_but_never_changes_the_image() {
 
 #[test]
 fn gbuffer_bytes_count_what_the_tiles_filled() {
-    use tegula::gbuffer::GBufferLayout;
+    use tegula::oracle::GBufferLayout;
     let s = load_spec(&find_model("spider/spider.obj").unwrap());
     let c = spec_camera(&s);
     let bytes = |s: &tegula::Scene, opts: RenderOptions| {

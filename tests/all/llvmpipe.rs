@@ -6,8 +6,8 @@
 //! OpenGL with a lower-left origin, so its fill rule is tegula's top-left rule mirrored in y:
 //! pixel centres lying exactly on a horizontal edge go to the other triangle.
 
-mod support;
-use support::*;
+use crate::support;
+use crate::support::*;
 
 const W: u32 = 320;
 const H: u32 = 180;

@@ -1,14 +1,11 @@
 //! The OBJ/MTL loader: spec semantics, fallbacks for bad input, and agreement with tobj on
 //! well-formed files.
 
-mod support;
 use std::path::Path;
 
-use support::*;
+use crate::support::*;
 use tegula::glam::Vec3;
-use tegula::obj::parse_obj;
-use tegula::scene::Normals;
-use tegula::{Error, LoadOptions};
+use tegula::{parse_obj, Error, LoadOptions, Normals};
 
 fn parse(text: &[u8]) -> tegula::Result<tegula::Loaded> {
     parse_obj(

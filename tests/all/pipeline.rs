@@ -1,10 +1,9 @@
 //! Whole-pipeline properties: watertight shared edges (through clipping too), nearest fragment
 //! wins, and NaN/degenerate input never reaching the image.
 
-mod support;
+use crate::support;
 use tegula::glam::{Vec2, Vec3};
-use tegula::scene::SceneBuilder;
-use tegula::{Camera, Lights, Material, RenderOptions, Renderer, Scene};
+use tegula::{Camera, Lights, Material, RenderOptions, Renderer, Scene, SceneBuilder};
 
 fn cam(eye: Vec3, target: Vec3, near: f32, far: f32) -> Camera {
     Camera {
@@ -185,7 +184,7 @@ fn nan_inf_and_degenerate_triangles_are_dropped() {
     b.triangle([a, huge, c], 0);
     let mut s = b.build(Lights::scene_spec()).unwrap();
     s.triangles.push([0, 1, 99]); // out-of-range index
-    if let tegula::scene::Normals::PerTriangle(n) = &mut s.normals {
+    if let tegula::Normals::PerTriangle(n) = &mut s.normals {
         n.push(Vec3::Z);
     }
     let cam = cam(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 0.1, 10.0);
@@ -266,8 +265,8 @@ fn hidden_grid(occluder_first: bool, right: f32, n: usize) -> Scene {
 
 #[test]
 fn triangles_behind_a_tiles_depth_bound_are_skipped_and_the_image_is_unchanged() {
-    use tegula::pipeline::Shading;
-    use tegula::vertex::DepthFormat;
+    use tegula::DepthFormat;
+    use tegula::Shading;
     let c = cam(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, 0.1, 10.0);
     // Filling the screen (every tile gets a bound), and ending inside a tile, on the edge of
     // an 8 × 8 block (x = 56 px: only the covered blocks get a bound, and a triangle that

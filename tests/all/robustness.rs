@@ -1,6 +1,5 @@
 //! Bad input through the library API: a clear error or a documented fallback, never a panic.
 
-mod support;
 use tegula::glam::Vec3;
 use tegula::{Camera, Error, Framebuffer, RenderOptions, Renderer, Scene, Target};
 
@@ -138,7 +137,7 @@ fn inconsistent_scenes_are_errors_not_panics() {
     let mut r = Renderer::new(RenderOptions::default()).unwrap();
     let mut fb = Framebuffer::new(16, 16, false).unwrap();
     let mut s = tri();
-    s.normals = tegula::scene::Normals::PerVertex(vec![Vec3::Z; 2]);
+    s.normals = tegula::Normals::PerVertex(vec![Vec3::Z; 2]);
     assert!(r.render(&s, &cam(), &mut fb).is_err(), "normals length");
     let mut s = tri();
     s.triangle_materials = vec![5];
@@ -161,7 +160,7 @@ fn inconsistent_scenes_are_errors_not_panics() {
     // Out-of-range vertex indices are dropped per triangle (counted), not an error.
     let mut s = tri();
     s.triangles.push([0, 7, 1]);
-    if let tegula::scene::Normals::PerTriangle(n) = &mut s.normals {
+    if let tegula::Normals::PerTriangle(n) = &mut s.normals {
         n.push(Vec3::Z);
     }
     let st = r.render(&s, &cam(), &mut fb).unwrap();
@@ -216,7 +215,7 @@ fn empty_scene_renders_the_background() {
 #[test]
 fn points_and_lines_only_file_loads_empty() {
     let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\np 1\nl 1 2 3\n";
-    let l = tegula::obj::parse_obj(
+    let l = tegula::parse_obj(
         obj,
         std::path::Path::new("pl.obj"),
         std::path::Path::new("."),
@@ -232,7 +231,7 @@ fn points_and_lines_only_file_loads_empty() {
 fn special_files_are_not_read() {
     // A hostile mtllib may name a device or a directory; it must not hang or be read.
     let obj = b"mtllib /dev/zero\nmtllib /\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-    let l = tegula::obj::parse_obj(
+    let l = tegula::parse_obj(
         obj,
         std::path::Path::new("x.obj"),
         std::path::Path::new("."),
@@ -250,5 +249,5 @@ fn special_files_are_not_read() {
         l.warnings
     );
     assert!(tegula::load_obj("/dev/zero", &Default::default()).is_err());
-    assert!(tegula::obj::load_texture(std::path::Path::new("/dev/zero")).is_err());
+    assert!(tegula::load_texture(std::path::Path::new("/dev/zero")).is_err());
 }

@@ -1,11 +1,8 @@
 //! Shading at scale: forward == deferred, light culling is exact, transparency blends in order.
 
-mod support;
-use support::*;
+use crate::support::*;
 use tegula::glam::Vec3;
-use tegula::pipeline::Shading;
-use tegula::scene::SceneBuilder;
-use tegula::{Camera, Encoding, Material, RenderOptions, Scene};
+use tegula::{Camera, Encoding, Material, RenderOptions, Scene, SceneBuilder, Shading};
 
 fn opts(shading: Shading) -> RenderOptions {
     RenderOptions {
@@ -98,7 +95,7 @@ fn forward_equals_deferred_under_the_one_light_shader() {
 fn forward_equals_deferred_on_the_flat_faces_of_a_smooth_scene() {
     let coloured = tegula::Lights {
         ambient: Vec3::new(0.1, 0.2, 0.05),
-        directional: vec![tegula::scene::DirectionalLight {
+        directional: vec![tegula::DirectionalLight {
             direction: Vec3::new(0.3, 0.8, 0.52).normalize(),
             color: Vec3::new(1.2, 0.7, 0.95),
         }],
@@ -118,7 +115,7 @@ fn forward_equals_deferred_on_the_flat_faces_of_a_smooth_scene() {
         );
         tegula::demo::add_sphere(&mut b, Vec3::new(0.7, 0.1, 0.2), 0.6, 24, 12, m);
         let s = b.build(lights).unwrap();
-        assert!(matches!(s.normals, tegula::scene::Normals::PerVertex(_)));
+        assert!(matches!(s.normals, tegula::Normals::PerVertex(_)));
         let cam = Camera {
             eye: Vec3::new(1.5, 1.8, 4.0),
             ..cam()
@@ -370,7 +367,7 @@ fn flat_tiles_shade_alike_with_and_without_the_front_ends_colours() {
     let cam = spec_camera(&s);
     let mut lit = s.clone();
     let back = cam.eye + (cam.eye - cam.target).normalize() * 10.0 * cam.near;
-    lit.lights.points.push(tegula::scene::PointLight {
+    lit.lights.points.push(tegula::PointLight {
         position: back,
         color: Vec3::ONE,
         intensity: 1.0,
@@ -399,7 +396,7 @@ fn equal_vertex_normals_render_as_one_normal_per_triangle_does() {
     // three corners are still equal, so it is not interpolated either: the same bytes, under
     // both encodings (linear takes the one-light shader).
     let flat = load_spec(&find_model("transparency_d_tr/tr-and-d-issue-43.obj").unwrap());
-    let tegula::scene::Normals::PerTriangle(nf) = &flat.normals else {
+    let tegula::Normals::PerTriangle(nf) = &flat.normals else {
         panic!("expected one normal per triangle")
     };
     let mut nv = vec![Vec3::ZERO; flat.positions.len()];
@@ -415,7 +412,7 @@ fn equal_vertex_normals_render_as_one_normal_per_triangle_does() {
         );
     }
     let mut smooth = flat.clone();
-    smooth.normals = tegula::scene::Normals::PerVertex(nv);
+    smooth.normals = tegula::Normals::PerVertex(nv);
     let cam = spec_camera(&flat);
     let (w, h) = (640, 360);
     for shading in [Shading::Deferred, Shading::Forward] {

@@ -2,11 +2,8 @@
 //! `wide`'s baseline give the same bytes, colour and depth, on every kind of scene and knob.
 //! (On a CPU without them the runs take the widest level it has, and check nothing new.)
 
-mod support;
-use support::*;
-use tegula::pipeline::Shading;
-use tegula::simd::Simd;
-use tegula::{DepthFormat, Encoding, Filter, LoadOptions, RenderOptions};
+use crate::support::*;
+use tegula::{DepthFormat, Encoding, Filter, LoadOptions, RenderOptions, Shading, Simd};
 
 #[test]
 fn every_simd_level_renders_the_same_bytes() {

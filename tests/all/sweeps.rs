@@ -2,10 +2,8 @@
 //! across each range, where the naive float rasterizer's grows. `benches/sweeps.rs` charts the
 //! same functions for the README.
 
-mod support;
-
-use support::sweeps::*;
-use support::*;
+use crate::support::sweeps::*;
+use crate::support::*;
 use tegula::DepthFormat;
 
 #[test]

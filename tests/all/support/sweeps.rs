@@ -5,10 +5,9 @@
 #![allow(dead_code)]
 
 use glam::{DVec3, Vec3};
-use tegula::scene::DirectionalLight;
 use tegula::{
-    Camera, DepthFormat, Encoding, Framebuffer, Lights, Material, RenderOptions, Renderer, Scene,
-    SceneBuilder,
+    Camera, DepthFormat, DirectionalLight, Encoding, Framebuffer, Lights, Material, RenderOptions,
+    Renderer, Scene, SceneBuilder,
 };
 
 use super::naive;
@@ -282,7 +281,7 @@ pub fn near_plane_step(s: &Scene, bvh: &tegula::Bvh, cam: &Camera) -> (usize, us
 
 /// Position `t` (0 = outside, 1 = out the other side) of the walk through a model with bounds
 /// `b`: eye moving along the walk, looking along it, near plane at 0.05 of the radius.
-pub fn walk_camera(b: &tegula::scene::Bounds, t: f32) -> Camera {
+pub fn walk_camera(b: &tegula::Bounds, t: f32) -> Camera {
     let from = b.center() + Vec3::new(-1.5, 0.1, 0.2) * b.radius();
     let to = b.center() + Vec3::new(1.5, 0.1, -0.2) * b.radius();
     let eye = from.lerp(to, t);
