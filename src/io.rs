@@ -1,4 +1,6 @@
-//! TODO doc: io
+//! Files: textures (PNG or JPEG, decoded to sRGB RGBA8), framebuffers read back for
+//! comparison, and pixel masks. Every read is bounded ([`crate::limits::MAX_IMAGE_FILE_BYTES`])
+//! and only of regular files, so a path to a device or a huge file is an error, not a hang.
 
 use std::path::Path;
 

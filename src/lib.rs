@@ -35,15 +35,20 @@
 //!   clip z in `[-w, w]`), window depth is `z_ndc / 2 + 1/2`, cleared to 1, test `LESS`.
 //! * Window space has y **down**: row 0 of every buffer is the top of the image. Pixel centres
 //!   sit at `+0.5`.
-//! * Vertices snap to 8 sub-pixel bits; coverage follows the top-left rule (see [`setup`]).
+//! * Vertices snap to [`RenderOptions::subpixel_bits`] sub-pixel bits (8 by default); coverage
+//!   follows the D3D/Vulkan top-left rule.
 //! * Geometry is clipped against the near and far planes, and against a guard band of ±8192
-//!   pixels around the target's centre in x and y (see [`limits`] and [`clip`]).
+//!   pixels around the target's centre in x and y (see [`limits`]).
 //! * NaN/Inf vertices, out-of-range indices and zero-area triangles are dropped, never drawn and
 //!   never a panic; they are counted in [`FrameStats`].
 //!
-//! ## Stages (one module each, in pipeline order)
-//! [`scene`] / [`obj`] (input) → [`camera`] → [`vertex`] → [`clip`] → [`setup`] → [`binning`]
-//! → [`raster`] → [`gbuffer`] → [`shade`] → [`target`] (resolve); [`pipeline`] runs them.
+//! ## The API
+//! A [`Scene`] (built with [`SceneBuilder`] or loaded with [`load_obj`]) is drawn from a
+//! [`Camera`] by a [`Renderer`] configured with [`RenderOptions`] into a [`Framebuffer`] or the
+//! caller's own buffers ([`Target`]); every frame returns its [`FrameStats`]. [`Bvh`] and
+//! [`Renderer::raytrace_into`] are the ray-cast reference the rasterizer is checked against,
+//! [`compare`] and [`reference_error`] measure images. How the stages work and why is in
+//! `docs/architecture.md`.
 
 #![warn(missing_docs)]
 

@@ -1,4 +1,5 @@
-//! TODO doc: options
+//! How to render: [`RenderOptions`] with every knob, the [`Shading`] path, and the automatic
+//! tile size ([`auto_tile_size`]).
 
 use crate::bins::grid::TileGrid;
 use crate::camera::Camera;
@@ -12,7 +13,7 @@ use crate::scene::Scene;
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
     /// Threads that work on a frame; 0 = one per CPU. A frame runs on the thread that calls
-    /// [`Renderer::render`] and `threads − 1` of the renderer's pool threads (the pool has
+    /// [`crate::Renderer::render`] and `threads − 1` of the renderer's pool threads (the pool has
     /// `threads`; the ray caster and the diagnostic passes use all of them).
     pub threads: usize,
     /// Tile edge in pixels, a multiple of 8 in 8..=128; `None` (the default) chooses per

@@ -1,4 +1,6 @@
-//! TODO doc: stats
+//! What a frame did: [`FrameStats`], with the front end's counters ([`FrontStats`]) and the
+//! time of each phase. Counters are summed over chunks and tiles in a fixed order, so they do
+//! not depend on the thread count.
 
 use std::time::Duration;
 
@@ -9,10 +11,10 @@ pub struct FrameStats {
     pub front: FrontStats,
     /// Tiles in the grid.
     pub tiles: usize,
-    /// Tile edge in pixels this frame used (see [`RenderOptions::tile_size`]).
+    /// Tile edge in pixels this frame used (see [`crate::RenderOptions::tile_size`]).
     pub tile_size: u32,
     /// Bytes per pixel of the largest g-buffer a tile of the frame filled, depth and visibility
-    /// included ([`GBufferLayout::bytes_per_pixel`]); 8, depth and visibility alone, where no
+    /// included (the layout's bytes per pixel); 8, depth and visibility alone, where no
     /// tile filled one (flat colours from the visibility buffer, the fused one-light pass,
     /// forward shading). The ray caster reports its layout's.
     pub gbuffer_bytes_per_pixel: usize,

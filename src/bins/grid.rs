@@ -1,4 +1,6 @@
-//! TODO doc: bins::grid
+//! The screen's tiles: [`TileGrid`] (square tiles in row-major order, the last row and column
+//! partial) and [`TileRect`] (one tile's pixel rectangle), and the stable counting sort that
+//! groups `(tile, item)` pairs by tile for triangles and lights alike.
 
 /// The screen's division into square tiles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

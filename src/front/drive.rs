@@ -1,4 +1,6 @@
-//! TODO doc: front::drive
+//! The front end of one chunk of source triangles: outcode tests, classification (eight at a
+//! time where it can be), clipping, set-up and binning, with the counters of what was dropped
+//! and why.
 
 use crate::bins::chunk::ChunkBins;
 use crate::bins::grid::TileGrid;

@@ -1,4 +1,6 @@
-//! TODO doc: front::viewport
+//! The viewport: clip space to window space (`x_w = (x/w + 1) · width/2`, y down, depth by
+//! [`DepthFormat`]), snapped to fixed point; the clip outcodes and plane distances that the
+//! vertex phase and the clipper share; and [`ScreenVertex`], a snapped window vertex.
 
 use glam::{DVec4, Vec4};
 

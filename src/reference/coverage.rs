@@ -1,4 +1,6 @@
-//! TODO doc: reference::coverage
+//! Exact coverage, for the tests: per pixel how many triangles of a set-up cover it
+//! ([`count_coverage`]), and which pixels a triangle covers only in part ([`mark_partial`]),
+//! from the same edge functions the rasterizer walks.
 
 use wide::{f32x8, i32x8};
 

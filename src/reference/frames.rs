@@ -1,4 +1,6 @@
-//! TODO doc: reference::frames
+//! Frames made by the reference ray caster instead of the rasterizer: one primary ray per pixel
+//! (or `n × n` stratified rays, the supersampled ground truth), shaded and resolved by the same
+//! code as a rasterized frame, so that any difference is coverage or depth.
 
 use crate::bins::grid::TileRect;
 use crate::camera::Camera;
@@ -128,7 +130,7 @@ impl Renderer {
     /// Renders with the reference ray caster instead of the rasterizer: one primary ray per
     /// pixel centre against `bvh` (built by [`Bvh::build`] for this scene), then the same
     /// g-buffer, deferred shading and resolve as [`Renderer::render_into`]. Depth is always
-    /// stored as [`DepthFormat::D32f`] window depth.
+    /// stored as [`crate::DepthFormat::D32f`] window depth.
     pub fn raytrace_into(
         &mut self,
         scene: &Scene,
@@ -300,8 +302,8 @@ impl Renderer {
 
     /// The pixels whose result depends on rounding: the sample lies within `tol_px` pixels of
     /// an edge of a triangle that is visible there or in front of the visible surface, or two
-    /// surfaces there are closer in depth than its precision (see
-    /// [`raster::mark_partial`](crate::reference::coverage::mark_partial)). A mismatch against an exact
+    /// surfaces there are closer in depth than its precision (the
+    /// rasterizer's own edge functions decide which pixels those are). A mismatch against an exact
     /// renderer anywhere else is an error. Row-major, `width * height`.
     pub fn partial_mask(
         &mut self,

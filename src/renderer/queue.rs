@@ -1,4 +1,7 @@
-//! TODO doc: renderer::queue
+//! Handing out the caller's target tile by tile: [`TileQueue`] splits the target into disjoint
+//! per-tile windows ([`TileTarget`](crate::tile::window::TileTarget)) and deals them to the
+//! team's members in shares; a member that runs out takes from the others' shares, so no thread
+//! waits while another holds several tiles.
 
 use crate::bins::grid::TileGrid;
 use crate::error::{invalid, Result};

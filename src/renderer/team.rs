@@ -1,4 +1,6 @@
-//! TODO doc: renderer::team
+//! The thread team of a frame: the calling thread works beside the pool's threads in each
+//! parallel stage (vertex batches, front-end chunks, tiles) instead of handing the frame to the
+//! pool and waiting, so no stage starts or ends with a thread wake-up on the critical path.
 
 use std::time::{Duration, Instant};
 

@@ -159,13 +159,12 @@ pub(crate) fn pixels8<I: I8>(v: I) -> [[u8; 4]; 8] {
 /// every renderer at every distance.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Filter {
-    /// The texel whose square contains the coordinate ([`sample_nearest`]).
+    /// The texel whose square contains the coordinate.
     Nearest,
-    /// Bilinear interpolation of the four nearest texels of the full-size image
-    /// ([`sample_bilinear`]).
+    /// Bilinear interpolation of the four nearest texels of the full-size image.
     #[default]
     Bilinear,
-    /// Trilinear mip-mapping ([`sample_mip`]): bilinear in the two mip levels around the
+    /// Trilinear mip-mapping: bilinear in the two mip levels around the
     /// pixel's level of detail, blended linearly. Only minification differs from `Bilinear`.
     /// The ray caster has no screen-space derivatives and samples level 0 (it is the
     /// supersampled reference: many point-sampled rays per pixel are the ground truth for
@@ -425,7 +424,7 @@ pub fn sample_mip(t: &Texture, uv: Vec2, lod: f32) -> Vec4 {
 
 /// An 8-bit RGBA texture, stored top row first, colour channels sRGB-encoded.
 ///
-/// Build it with [`Texture::new`]. Its mip chain ([`Texture::mip_levels`]) is derived from
+/// Build it with [`Texture::new`]. Its mip chain is derived from
 /// `texels` the first time it is needed (a [`crate::scene::texture::Filter::Mip`] frame) and kept with
 /// the texture; after editing the fields of a texture that was rendered with mip-mapping, call
 /// [`Texture::invalidate_mips`].
@@ -471,13 +470,13 @@ impl Texture {
     }
 
     /// Mip levels 1.. down to 1×1 (level 0 is the texture itself): box-filtered in linear
-    /// colour, see [`crate::scene::texture::sample_mip`]. Built on the first call and kept (a clone
+    /// colour, for trilinear sampling. Built on the first call and kept (a clone
     /// copies it); empty for a 1×1 texture.
-    pub fn mip_levels(&self) -> &[crate::scene::texture::MipLevel] {
+    pub(crate) fn mip_levels(&self) -> &[crate::scene::texture::MipLevel] {
         self.mips.get(self)
     }
 
-    /// Drops the mip chain so that the next [`Texture::mip_levels`] rebuilds it from the current
+    /// Drops the mip chain so that the next mip-mapped frame rebuilds it from the current
     /// texels (needed only after editing the fields of a texture already mip-mapped).
     pub fn invalidate_mips(&mut self) {
         self.mips = Default::default();

@@ -316,8 +316,9 @@ impl I8 for i32x8 {
 /// [`crate::RenderOptions::simd`]). Never changes the image, only its speed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Simd {
-    /// The widest the CPU has ([`Level`]): the AVX-512 tier where [`has_avx512`] says so, else
-    /// AVX2 where [`has_avx2`] does, else `wide`'s compile-time choice.
+    /// The widest the CPU has: the AVX-512 tier (AVX-512 F/VL/BW/DQ) where the CPU has it,
+    /// else AVX2 (with BMI1/2, LZCNT, POPCNT) where it has that, else `wide`'s compile-time
+    /// choice.
     #[default]
     Auto,
     /// At most the AVX2 tier: for tools that do not know AVX-512 (valgrind), and to measure

@@ -1,4 +1,6 @@
-//! TODO doc: tile::depth_bound
+//! The tile's depth bound: per 8 × 8 block of the tile how far back its stored depth reaches,
+//! so that a triangle behind every block it could touch is skipped before set-up
+//! ([`Occlusion`]).
 
 use crate::bins::grid::TileRect;
 use crate::simd::F8;

@@ -1,4 +1,6 @@
-//! TODO doc: tile::draw
+//! Drawing a tile's bins: the tile's triangles are fetched in submission order, chunk after
+//! chunk, asked of the depth bound, set up (one at a time or eight at a time), and handed to a
+//! [`DrawTri`], which rasterizes them into the tile's depth and visibility buffers.
 
 use crate::bins::chunk::TriRef;
 use crate::bins::grid::TileRect;

@@ -1,4 +1,6 @@
-//! TODO doc: tile::fetch
+//! A tile's triangles as the tile phase reads them: [`FrameTris`] resolves a bin entry to its
+//! set-up (stored, or made from the vertices of a triangle binned by reference), and asks the
+//! tile's depth bound first, so a hidden triangle costs no set-up.
 
 use crate::bins::chunk::{stored_id, stored_parts, ChunkBins, TriRef, STORED};
 use crate::front::setup::lanes::{setup8, Corners8, Setup8};

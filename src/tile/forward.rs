@@ -1,4 +1,6 @@
-//! TODO doc: tile::forward
+//! The forward passes of a tile: [`Shading::Forward`](crate::Shading::Forward), where each
+//! fragment that passes the depth test is shaded as it is drawn, and the transparent pass,
+//! which blends the tile's transparent triangles back to front over the resolved opaque colour.
 
 use crate::bins::chunk::{stored_id, STORED};
 use crate::bins::grid::TileRect;

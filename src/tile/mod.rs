@@ -1,4 +1,12 @@
-//! TODO doc: tile
+//! The tile phase, the consumer of the bins: each tile is rasterized, shaded and resolved by one
+//! worker with tile-local buffers (no atomics, no locks), in the lanes of the build the CPU has
+//! ([`crate::simd::dispatch!`]).
+//!
+//! Per tile: an empty tile is filled with the background; otherwise, per sample position, the
+//! bins are drawn into the depth and visibility buffers ([`draw`], [`raster`]), the g-buffer is
+//! filled for the visible triangles ([`gbuffer`]) and shaded ([`shade`]), or the forward pass
+//! runs ([`forward`]); transparent triangles are blended in order; [`resolve`] writes the
+//! caller's target.
 
 pub(crate) mod depth_bound;
 pub(crate) mod draw;

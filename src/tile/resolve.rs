@@ -1,4 +1,5 @@
-//! TODO doc: tile::resolve
+//! Resolve: the tile's linear colour encoded into the caller's target (and depth converted to
+//! window depth), and for MSAA the per-sample-position colours summed and averaged first.
 
 use crate::bins::grid::TileRect;
 use crate::scene::texture::{encode_linear8, Encoding};

@@ -1,4 +1,7 @@
-//! TODO doc: tile::window
+//! Windows into the caller's buffers: a [`TileWindow`] is one tile's rows of a target buffer,
+//! with the target's row stride, borrowed exclusively; a [`TileTarget`] holds a tile's colour
+//! and depth windows. The windows of one target are disjoint, so each tile can be written by a
+//! different thread without locks.
 
 use crate::bins::grid::TileGrid;
 

@@ -1,4 +1,6 @@
-//! TODO doc: tile::worker
+//! What a tile worker owns and reads: [`TileWorker`], the per-thread buffers reused from tile to
+//! tile (depth and visibility, g-buffer, colour, light lists, depth bound), and [`TileCtx`], the
+//! frame's read-only inputs to every tile.
 
 use crate::bins::grid::TileGrid;
 use crate::options::{RenderOptions, Shading};

@@ -1,4 +1,6 @@
-//! TODO doc: front::setup::lanes
+//! Set-up in eight lanes: classification, edge equations and attribute planes of eight
+//! triangles at a time, bit-identical to the scalar set-up, for the front end's batches and the
+//! tile phase's batched set-up of triangles binned by reference.
 
 use crate::front::setup::{Plane, TriSetup, FLAG_FRONT, FLAG_UNORM_DEPTH};
 use crate::front::viewport::{ScreenVertex, Viewport};

@@ -1,4 +1,6 @@
-//! TODO doc: tile::gbuffer::attrs
+//! Per-triangle attribute data for the g-buffer fill: [`TriData`] (material, texture and the
+//! interpolation planes of one triangle) and the small cache that keeps the last triangles'
+//! data while a tile's pixels are filled row by row.
 
 use glam::{Vec2, Vec3};
 

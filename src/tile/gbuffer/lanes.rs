@@ -1,4 +1,5 @@
-//! TODO doc: tile::gbuffer::lanes
+//! Eight-lane helpers of the g-buffer fill: a plane evaluated along a row,
+//! `v(x, y) = c + dx · x + dy · y`, masked stores into the channel planes.
 
 use crate::front::setup::Plane;
 use crate::simd::{F8, I8};

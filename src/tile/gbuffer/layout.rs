@@ -1,4 +1,5 @@
-//! TODO doc: tile::gbuffer::layout
+//! Which g-buffer channels a frame needs ([`GBufferLayout`], chosen from the scene), and one
+//! pixel's interpolated attributes ([`Sample`]), the unit the shaders read.
 
 use glam::Vec3;
 

@@ -1,4 +1,6 @@
-//! TODO doc: tile::gbuffer::normals
+//! Normals in lanes: the shading normal of eight pixels at a time, interpolated from each
+//! triangle's normal planes, for the g-buffer and for the fused one-light pass
+//! ([`NormalSink`]), with the lean per-tile cache of triangle normal set-ups.
 
 use glam::Vec3;
 

@@ -1,4 +1,7 @@
-//! TODO doc: tile::shade::flat
+//! The fused passes, where shading needs no g-buffer: a flat-shaded frame's colour per
+//! triangle (computed once, in the front end) written straight from the visibility buffer, and
+//! the one-directional-light pass that shades normals as they are interpolated, eight pixels at
+//! a time.
 
 use glam::Vec3;
 

@@ -1,4 +1,6 @@
-//! TODO doc: tile::shade::lanes
+//! The lighting arithmetic in eight lanes shared by the deferred and the fused shaders: loads of
+//! eight pixels from a g-buffer plane and the directional-light term
+//! `albedo · (ambient + Σ max(N·L, 0) · colour)`.
 
 use glam::Vec3;
 

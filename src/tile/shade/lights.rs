@@ -1,4 +1,6 @@
-//! TODO doc: tile::shade::lights
+//! Point-light culling: [`FrameLights`] bins each light's conservative screen rectangle to the
+//! tiles under it once per frame; [`TileLights`] keeps, per tile, the binned lights whose
+//! view-depth range meets the tile's covered depth range, optionally sliced by depth.
 
 use glam::{Mat4, Vec3};
 
