@@ -20,9 +20,8 @@ use crate::tile::shade::flat::FlatColors;
 /// Front-end chunks per thread, for a scene large enough ([`MIN_CHUNK_INPUT`]). Each member
 /// works off its own chunks first, then takes the others' last ones; the chunks' costs differ
 /// (where the mesh is on screen), so the team ends its front end a chunk's time apart at worst.
-/// sphere_1m at 2 threads, medians of 8 frames: the two members finished 0.95–1.11 ms apart
-/// with 4 chunks per thread and 0.19–0.46 ms with 8 or 16, of a 10–16 ms front end; one thread
-/// ran 0.05% more instructions with 8 (sphere_100k).
+/// Eight per thread keep that gap well below what four leave, sixteen close it no further, and
+/// the extra chunks' sorts cost next to nothing (numbers in `docs/architecture.md`).
 pub(crate) const CHUNKS_PER_THREAD: usize = 8;
 
 /// Input triangles per front-end chunk at the least, once the scene has that many per thread:
@@ -69,9 +68,9 @@ crate::simd::dispatch! {
 /// The front end over `range`, in the lanes `F`: eight triangles at a time, classified together
 /// by [`classify8`], except that a triangle it cannot decide (one to clip, one with a bad index
 /// or a stored set-up, or a large one) takes [`front_one`]. Either way each triangle's verdict,
-/// counters and bin entries are those of [`front_one`], in submission order. On sphere_1m, whose
-/// triangles are kept, empty or uncovered in no pattern, that took the front end from 24.2 to
-/// 16.9 ms at one thread.
+/// counters and bin entries are those of [`front_one`], in submission order. It pays even on a
+/// mesh whose triangles are kept, empty or uncovered in no pattern: a batch's verdicts are
+/// decided together, and only its kept and undecided lanes are visited one by one.
 #[inline(always)]
 pub(crate) fn front_end_impl<F: F8>(
     chunk: &mut ChunkBins,

@@ -91,8 +91,8 @@ pub(crate) fn transform_one(
 
 /// The clip coordinates of position `p` exactly as [`transform`] computes them (which keeps
 /// only the snapped vertex and the outcode): for the clipper, which needs them for the few
-/// triangles that cross a plane. Storing them for every vertex cost a 16-byte write per vertex
-/// per frame.
+/// triangles that cross a plane. Storing them for every vertex would cost a 16-byte write per
+/// vertex per frame.
 #[inline]
 pub fn clip_of(p: Vec3, eye: Vec3, eye_rel_clip: &Mat4) -> Vec4 {
     *eye_rel_clip * (p - eye).extend(1.0)
@@ -121,8 +121,8 @@ pub(crate) fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &V
         let px = F::new(std::array::from_fn(|l| p[l].x)) - splat(eye.x);
         let py = F::new(std::array::from_fn(|l| p[l].y)) - splat(eye.y);
         let pz = F::new(std::array::from_fn(|l| p[l].z)) - splat(eye.z);
-        // Written out, not `array::from_fn`: that stayed an out-of-line call, compiled without
-        // AVX2, once the kernel had two AVX2 entry points.
+        // Written out, not `array::from_fn`: that stays an out-of-line call, compiled without
+        // AVX2, in a kernel with two AVX2 entry points.
         let row = |k: usize| ((c0[k] * px + c1[k] * py) + c2[k] * pz) + c3[k] * one;
         let cl: [F; 4] = [row(0), row(1), row(2), row(3)];
         let [cx, cy, cz, cw] = cl;
@@ -184,6 +184,7 @@ pub(crate) fn transform_batch_v<F: F8>(b: Batch<'_>, eye: Vec3, m: &Mat4, vp: &V
 mod tests {
     use super::*;
     use crate::front::viewport::{round_even, round_even64};
+    use crate::simd::Level;
     use crate::DepthFormat;
 
     #[test]

@@ -7,9 +7,9 @@ use crate::front::viewport::{ScreenVertex, Viewport};
 use crate::simd::{F8, I8};
 
 /// The snapped corners of eight triangles, lane `l` triangle `l`, stored a vertex at a time and
-/// transposed into lanes by [`I8::transpose`]. Against storing them field by field into
-/// per-lane arrays loaded as vectors, that took sphere_1m's front end from 16.85 to 16.36 ms
-/// (one thread) and its frame from 564.0 to 559.1 M instructions.
+/// transposed into lanes by [`I8::transpose`]: one 16-byte store per corner and a transposition
+/// in registers cost less than storing the fields one by one into per-lane arrays loaded as
+/// vectors.
 #[derive(Clone, Copy, Default)]
 pub(crate) struct Corners8 {
     /// `q[k][l]`: corner `k` of lane `l` as `[x, y, z bits, 1/w bits]`.
@@ -87,7 +87,7 @@ impl<F: F8> Lanes8<F> {
         let y = [q0[1], q1[1], q2[1]];
         let (d1x, d1y) = (x[1] - x[0], y[1] - y[0]);
         let (d2x, d2y) = (x[2] - x[0], y[2] - y[0]);
-        // Functions, not closures: a closure here stayed a call in one of the callers, without
+        // Functions, not closures: a closure here stays a call in one of the callers, without
         // its target features.
         #[inline(always)]
         fn within<I: I8>(d: I, small: i32) -> I {
@@ -132,8 +132,8 @@ pub(crate) fn fill_bias<I: I8>(dx: I, dy: I) -> I {
     !((dy.cmp_eq(zero) & dx.cmp_gt(zero)) | dy.cmp_lt(zero))
 }
 
-/// Three lanes' bits as floats. Not `.map(I8::to_bits)`: the array's `map` stayed a call in
-/// one caller, without its target features (CI's check of the binary caught it).
+/// Three lanes' bits as floats. Not `.map(I8::to_bits)`: the array's `map` stays a call in
+/// one caller, without its target features (CI's check of the binary catches that).
 #[inline(always)]
 pub(crate) fn bits3<I: I8>(v: [I; 3]) -> [I::F; 3] {
     [v[0].to_bits(), v[1].to_bits(), v[2].to_bits()]
@@ -440,7 +440,7 @@ pub(crate) fn attr_planes8<F: F8>(c: &Corners8, lanes: u32, vp: &Viewport) -> At
     let (e2x, e2y) = (f(x[2] - x[0]) * inv_one, f(y[2] - y[0]) * inv_one);
     let area = l.front.blend(zero - l.area, l.area);
     let inv_area = F::splat(one as f32 * one as f32) / f(area);
-    // A function, not a closure: the closure stayed a call, without the caller's target
+    // A function, not a closure: the closure stays a call, without the caller's target
     // features.
     #[inline(always)]
     fn plane<F: F8>(f: [F; 3], e: [F; 5]) -> [F; 3] {

@@ -239,7 +239,7 @@ impl SetupVertex {
 }
 
 /// `ceil(a / 2^bits)`. A shift, not a division: `one` is a run-time power of two, and an
-/// integer division per box corner was a visible share of set-up on million-triangle meshes.
+/// integer division per box corner is a visible share of set-up on million-triangle meshes.
 #[inline]
 fn ceil_shr(a: i32, bits: u32) -> i32 {
     -((-a) >> bits)
@@ -327,7 +327,7 @@ pub fn classify_binned(v: [SetupVertex; 3], vp: &Viewport) -> Classified {
 }
 
 /// The snapped corners of source triangle `t` as unclipped set-up vertices, or `None` for an
-/// index past `screen` (written out, not `[0, 1, 2].map`: that stayed a call per triangle in
+/// index past `screen` (written out, not `[0, 1, 2].map`: that stays a call per triangle in
 /// the tile phase).
 #[inline(always)]
 pub fn source_corners(screen: &[ScreenVertex], t: &[u32; 3]) -> Option<[SetupVertex; 3]> {
