@@ -22,7 +22,8 @@ pub use crate::scene::texture::srgb_to_linear_table;
 use crate::scene::{Lights, PointLight, SceneBuilder};
 use crate::simd::Simd;
 pub use crate::tile::gbuffer::layout::GBufferLayout;
-use crate::tile::raster::{NoAlphaTest, TileRaster};
+use crate::tile::raster::TileRaster;
+use crate::tile::walk::NoAlphaTest;
 use crate::{Framebuffer, RenderOptions, Renderer};
 
 /// Reads bytes as a stream of values; past the end it yields zeros.

@@ -6,7 +6,9 @@ use wide::{f32x8, i32x8};
 
 use crate::bins::grid::TileRect;
 use crate::front::setup::{TriSetup, FLAG_UNORM_DEPTH};
-use crate::tile::raster::{clip_box, walk, ByClosure, TileRaster, LANES, NO_TRIANGLE};
+use crate::simd::LANES;
+use crate::tile::raster::{TileRaster, NO_TRIANGLE};
+use crate::tile::walk::{clip_box, walk, ByClosure};
 
 /// Adds 1 to `counts[y * size + x]` for every tile-local pixel the triangle covers (no depth
 /// test): the additive-blending overdraw count of the conformance tests.

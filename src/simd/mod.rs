@@ -17,6 +17,9 @@ use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 use wide::{f32x8, i32x8, CmpEq, CmpGt, CmpLt};
 
+/// Lanes per SIMD step: the pixels of one row of an 8 × 8 block, the width of [`F8`] and [`I8`].
+pub const LANES: usize = 8;
+
 /// Asks the CPU to start loading the cache line that holds `p`.
 #[inline(always)]
 pub(crate) fn prefetch_ptr(p: *const u8) {

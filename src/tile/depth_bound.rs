@@ -4,7 +4,8 @@
 
 use crate::bins::grid::TileRect;
 use crate::simd::F8;
-use crate::tile::raster::{TileRaster, LANES};
+use crate::simd::LANES;
+use crate::tile::raster::TileRaster;
 
 /// Blocks of the largest tile, 128 px (8 × 8 pixels each).
 pub(crate) const MAX_BLOCKS: usize = (crate::limits::MAX_TILE_SIZE as usize / LANES).pow(2);

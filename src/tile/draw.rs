@@ -6,9 +6,10 @@ use crate::bins::chunk::TriRef;
 use crate::bins::grid::TileRect;
 use crate::front::setup::TriSetup;
 use crate::simd::F8;
+use crate::simd::LANES;
 use crate::tile::depth_bound::{DepthBound, NothingHidden, Occlusion};
 use crate::tile::fetch::FrameTris;
-use crate::tile::raster::{TileRaster, LANES};
+use crate::tile::raster::TileRaster;
 use crate::tile::shade::flat::FlatColors;
 use crate::tile::worker::TileCtx;
 

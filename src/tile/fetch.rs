@@ -13,7 +13,7 @@ use crate::scene::texture::sample_bilinear;
 use crate::scene::Scene;
 use crate::simd::F8;
 use crate::tile::depth_bound::{NothingHidden, Occlusion};
-use crate::tile::raster::AlphaTest;
+use crate::tile::walk::AlphaTest;
 
 /// Alpha test against the materials' `map_d` cut-outs (alpha-tested triangles are always
 /// stored in their chunk, so their attributes are at hand).

@@ -16,6 +16,7 @@ pub(crate) mod gbuffer;
 pub(crate) mod raster;
 pub(crate) mod resolve;
 pub(crate) mod shade;
+pub(crate) mod walk;
 pub(crate) mod window;
 pub(crate) mod worker;
 

@@ -104,11 +104,11 @@ impl GBuffer {
         // Flat normals and no channel that varies across a triangle: every pixel of a triangle
         // gets the same values, so neighbours that share the triangle reuse them.
         let flat = matches!(scene.normals, Normals::PerTriangle(_)) && !layout.needs_weights();
-        let gpr = s / crate::tile::raster::LANES;
+        let gpr = s / crate::simd::LANES;
         let mut cache = AttrCache::default();
-        let groups = (rect.w as usize).div_ceil(crate::tile::raster::LANES);
+        let groups = (rect.w as usize).div_ceil(crate::simd::LANES);
         // Groups wholly on the image (the last may be cut by its right edge).
-        let whole = rect.w as usize / crate::tile::raster::LANES;
+        let whole = rect.w as usize / crate::simd::LANES;
         for y in 0..rect.h as usize {
             let mut gx = 0;
             while gx < groups {

@@ -52,11 +52,11 @@ pub(crate) fn normals_to<F: F8>(
 ) {
     debug_assert!(!layout.albedo && !layout.material);
     let s = raster.size();
-    let gpr = s / crate::tile::raster::LANES;
+    let gpr = s / crate::simd::LANES;
     // Every triangle's set-up, flat ones too (a flat triangle's `NormalTri` is not smooth):
     // the flat samples are `fill`'s shortcut for flat scenes, which the flat colours cover here.
     cache.reset();
-    let groups = (rect.w as usize).div_ceil(crate::tile::raster::LANES);
+    let groups = (rect.w as usize).div_ceil(crate::simd::LANES);
     let none = F::I::splat(NO_TRIANGLE as i32);
     let h = rect.h as usize;
     let mut y0 = 0;
@@ -91,9 +91,9 @@ pub(crate) fn normals_row<F: F8>(
     sink: &mut impl NormalSink<F>,
     none: F::I,
 ) {
-    let gpr = raster.size() / crate::tile::raster::LANES;
-    let groups = (rect.w as usize).div_ceil(crate::tile::raster::LANES);
-    let whole = rect.w as usize / crate::tile::raster::LANES;
+    let gpr = raster.size() / crate::simd::LANES;
+    let groups = (rect.w as usize).div_ceil(crate::simd::LANES);
+    let whole = rect.w as usize / crate::simd::LANES;
     let py = rect.y0 + y as i32;
     let mut gx = 0;
     while gx < groups {

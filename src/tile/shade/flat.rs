@@ -158,7 +158,7 @@ pub(crate) fn flat_values_to_target(
     raster: &TileRaster,
     rows: &mut TileWindow<'_, [u8; 4]>,
 ) {
-    let gpr = raster.size() / crate::tile::raster::LANES;
+    let gpr = raster.size() / crate::simd::LANES;
     for (y, row) in rows.rows().enumerate().take(rect.h as usize) {
         for gx in 0..(rect.w as usize).div_ceil(8) {
             let px = raster.vis[y * gpr + gx]
@@ -340,7 +340,7 @@ impl<F: F8> OneLight<F> {
         size: usize,
         rows: &mut TileWindow<'_, [u8; 4]>,
     ) {
-        let gpr = size / crate::tile::raster::LANES;
+        let gpr = size / crate::simd::LANES;
         let groups = (rect.w as usize).div_ceil(8);
         let n = &g.normal;
         for (y, row) in rows.rows().enumerate().take(rect.h as usize) {

@@ -345,7 +345,7 @@ pub(crate) fn directional_groups<F: F8>(
     sink: &mut impl GroupSink<F>,
 ) {
     let layout = g.layout;
-    let gpr = size / crate::tile::raster::LANES;
+    let gpr = size / crate::simd::LANES;
     for y in 0..rect.h as usize {
         for gx in 0..(rect.w as usize).div_ceil(8) {
             let i = y * size + gx * 8;
