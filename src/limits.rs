@@ -30,19 +30,21 @@ pub const MIN_TILE_SIZE: u32 = 8;
 /// Largest supported tile edge in pixels (bounds the 32-bit edge stepping, see above).
 pub const MAX_TILE_SIZE: u32 = 128;
 /// Tile edge in pixels that the automatic choice ([`crate::RenderOptions::tile_size`] `None`)
-/// takes for scenes with many triangles per tile, chosen by the tile-size sweeps (see README).
+/// takes for scenes with many triangles per tile, where a larger tile repeats fewer set-ups of
+/// the triangles that straddle tiles (the sweeps: `docs/performance.md`, "Tile size").
 pub const DEFAULT_TILE_SIZE: u32 = 64;
 /// Tile edge the automatic choice takes for sparse scenes: its tile's buffers stay in the
 /// first-level cache, and more of the background goes through the plain fill.
 pub const SPARSE_TILE_SIZE: u32 = 32;
 /// Below this many triangles per [`SPARSE_TILE_SIZE`] tile of the target the automatic choice
-/// takes a smaller tile than [`DEFAULT_TILE_SIZE`] (measured crossover, see README).
+/// takes a smaller tile than [`DEFAULT_TILE_SIZE`] (a measured crossover: `docs/performance.md`,
+/// "Tile size").
 pub const SPARSE_TRIANGLES_PER_TILE: usize = 4;
 /// Tile edge the automatic choice takes between the sparse and the dense scenes.
 pub const MID_TILE_SIZE: u32 = 48;
 /// From this many tenths of a triangle per [`SPARSE_TILE_SIZE`] tile (1.5) up to
-/// [`SPARSE_TRIANGLES_PER_TILE`], the automatic choice takes [`MID_TILE_SIZE`] (measured, see
-/// README).
+/// [`SPARSE_TRIANGLES_PER_TILE`], the automatic choice takes [`MID_TILE_SIZE`] (a measured
+/// crossover: `docs/performance.md`, "Tile size").
 pub const MID_TRIANGLE_TENTHS_PER_TILE: usize = 15;
 
 /// A triangle clipped against the six planes (near, far, four guard-band sides) is a convex

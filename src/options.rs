@@ -100,11 +100,9 @@ impl Default for RenderOptions {
 ///
 /// With few triangles the set-up and binning cost little whatever the tile size, so smaller
 /// tiles win: their buffers stay in the first-level cache and more of the background is
-/// filled without being rasterized (transparency_d_tr at 1080p, 2 threads, 1.01 -> 0.77 ms).
-/// With many, each triangle straddles more tiles and is set up once per tile
-/// (stanford_bunny 5.53 -> 5.99 ms at 32). In between, 48 pixels beat both (teapot, spot and
-/// generated meshes of 3,000 to 7,000 triangles, see README). The image is the same either
-/// way.
+/// filled without being rasterized. With many, each triangle straddles more tiles and is set
+/// up once per tile, so larger tiles win. In between, 48 pixels beat both. The thresholds are
+/// measured crossovers (`docs/performance.md`, "Tile size"). The image is the same either way.
 pub fn auto_tile_size(triangles: usize, width: u32, height: u32) -> u32 {
     let s = limits::SPARSE_TILE_SIZE;
     let tiles = width.div_ceil(s) as usize * height.div_ceil(s) as usize;

@@ -3,7 +3,7 @@
 //! Each `check_*` function decodes arbitrary bytes into an input for one stage, runs the stage,
 //! and compares the result with an independent statement of what the stage must do. A check
 //! returns `Err` with a description when the stage is wrong; it never panics on its own. The
-//! fuzz targets in `fuzz/` panic on `Err`, and `tests/fuzz_corpus.rs` replays the committed
+//! fuzz targets in `fuzz/` panic on `Err`, and `tests/all/fuzz_corpus.rs` replays the committed
 //! corpora through the same functions on stable Rust.
 
 use std::sync::{Mutex, OnceLock};
@@ -331,8 +331,8 @@ fn renderer(threads: usize, tile: u32, simd: Simd) -> &'static Mutex<Renderer> {
 /// and the same bytes for 1 and 2 threads, for three tile sizes, and for the AVX2 and baseline
 /// tile kernels (the run-time dispatch). Where the input's last byte ends in three set bits,
 /// the scene is plain (one material, no point light): under the default linear encoding, the
-/// case of the one-light shader's fused tiles. (A rare value, so that most of the corpus made
-/// before it keeps its scenes.)
+/// case of the one-light shader's fused tiles. (A rare value, so that most inputs of the
+/// committed corpus keep the scenes they were found with.)
 pub fn check_render(data: &[u8]) -> Result<(), String> {
     let plain = data.last().is_some_and(|v| v & 7 == 7);
     let mut b = Bytes::new(data);

@@ -1,8 +1,11 @@
-//! Stage 7, resolve: finished tiles into the caller's framebuffer, and the framebuffer's file
-//! formats (PNG colour, raw little-endian f32 depth).
+//! Where a frame goes: [`Target`], the caller's RGBA8 colour and optional window depth, and
+//! [`Framebuffer`], which owns them, with its file formats (PNG colour, raw little-endian f32
+//! depth).
 //!
-//! The target is split into disjoint per-tile windows up front, so tile workers write their
-//! pixels in parallel without locks; a window is a pointer and a stride (see [`TileWindow`]).
+//! The tile phase writes a target through disjoint per-tile windows, handed out tile by tile
+//! by the renderer's queue, so tile workers write their pixels in parallel without locks; a
+//! window is a pointer and a stride (see
+//! [`TileWindow`](crate::tile::window::TileWindow)).
 
 use std::path::Path;
 

@@ -73,8 +73,8 @@ pub struct ChunkBins {
 /// `slack` pixels grow the box the edge test looks at (the tile clipped to the triangle's): 1
 /// when samples lie off pixel centres (multisampling; offsets below one pixel stay inside the
 /// grown box, and an edge function's maximum over it is at a corner), else 0.
-// Out of line: inlined whole into the front end it had not paid (an earlier stop's
-// measurement); the one-tile case alone is, in `ChunkBins::push_source`.
+// Out of line: inlining it whole into the front end does not pay; the one-tile case alone is
+// inlined, in `ChunkBins::push_source`.
 #[inline(never)]
 pub(crate) fn bin_tiles(
     pairs: &mut Vec<(u32, TriRef)>,

@@ -41,7 +41,7 @@ impl TileGrid {
     }
 
     /// The tile column (or row) of pixel column (or row) `p >= 0`. A shift for power-of-two
-    /// tiles (the default 64), which are most: an integer division per box corner was a
+    /// tiles (the automatic choice's 32 and 64): an integer division per box corner is a
     /// visible share of binning on million-triangle meshes.
     #[inline(always)]
     pub fn tile_of(&self, p: i32) -> i32 {

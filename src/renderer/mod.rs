@@ -58,10 +58,8 @@ pub struct Renderer {
 /// tile phase, so the lock is never contended nor re-entered.
 ///
 /// Not locked per tile: the unlock is a full fence that waits for the tile's stores to the
-/// target to drain, where they could otherwise overlap the next tile's work (`perf` put 15% of
-/// transparency_d_tr's samples on the instruction after it). Locking once per rayon job of
-/// tiles instead of per tile had gained: medians of 7 paired ratios, 2 threads, 0.91–1.02 in
-/// two runs (spider, cube, transparency_d_tr, suzanne, teapot), one thread 0.96–1.01.
+/// target to drain, where they could otherwise overlap the next tile's work; in a small scene,
+/// whose tiles are quick, those waits are a visible share of the frame.
 ///
 /// A slot keeps workers for three tile sizes, so frames that alternate between the automatic
 /// choice's sizes (sparse, middling and dense scenes on one renderer) allocate none either.
@@ -281,8 +279,7 @@ impl Renderer {
         let target_chunks = (CHUNKS_PER_THREAD * threads).min(limits::MAX_CHUNKS);
         // At least one chunk per thread, even for a small scene: the front end's time is
         // then shared, and the workers wake while it runs rather than when the tiles are
-        // ready (2 threads, median of paired ratios against chunks of at least 4096 input
-        // triangles: cube 0.89, teapot 0.94, spider 0.94-0.97, transparency_d_tr 0.95).
+        // ready.
         let min_chunk = MIN_CHUNK_INPUT.min(n.div_ceil(threads)).max(1);
         let chunk_size = n
             .div_ceil(target_chunks)

@@ -13,9 +13,9 @@ use crate::tile::window::{window, TileTarget};
 /// windows made up front. Each taker has a share of consecutive tiles, which it takes from the
 /// front; a taker whose share is used up takes from the back of another's. So a thread's
 /// tiles lie together, and a share whose thread is late or slow is still worked off. (Tiles
-/// handed out from one shared counter, so that the two threads of a frame wrote neighbouring
-/// tiles at once, cost suzanne 10%; presumably the prefetchers fetching the neighbour's
-/// lines.) Fails as [`split_target`] does.
+/// handed out from one shared counter, so that the two threads of a frame write neighbouring
+/// tiles at once, are slower, likely because each thread's prefetchers then fetch lines of
+/// the other's tiles.) Fails as [`split_target`] does.
 pub struct TileQueue<'a, 'q> {
     color: std::ptr::NonNull<[u8; 4]>,
     depth: Option<std::ptr::NonNull<f32>>,
@@ -104,9 +104,8 @@ impl<'a, 'q> TileQueue<'a, 'q> {
 
 /// One taker's run of a [`TileQueue`] (or of another stage's items): the first index not taken
 /// yet and one past its last, in 128 bytes of their own, so that takers updating their runs do
-/// not contend for one cache line (and its prefetched neighbour). At 2 threads that made no
-/// measurable difference (medians of 15 paired ratios 0.995–0.998); with many threads taking
-/// at once it would.
+/// not contend for one cache line (and its prefetched neighbour). That matters with many
+/// threads taking at once; at two it makes no measurable difference.
 #[derive(Debug, Default)]
 #[repr(align(128))]
 pub struct Share(std::sync::atomic::AtomicU64);
@@ -137,8 +136,7 @@ pub(crate) fn take_share(
 /// Takes up to `n` indices out of a share (`first | end << 32`), from its front or its back;
 /// `None` if it is empty. With `others` (more than one taker), one at a time from the back,
 /// and from the front once at most `2n` are left: the last pieces of a stage are then short,
-/// and the takers finish together (2 threads, medians of 13 paired ratios in two runs:
-/// suzanne 0.99, spider 0.97, cornell_box_sphere 0.97, transparency_d_tr 0.95–0.99, cube 0.99).
+/// and the takers finish together.
 pub(crate) fn claim(
     share: &std::sync::atomic::AtomicU64,
     n: u64,

@@ -8,15 +8,14 @@ use crate::limits;
 
 /// The threads of one frame's stages (vertices, front end, tiles): the calling thread
 /// (member 0) and up to `threads − 1` of the pool's threads (members 1 ..). Each member takes
-/// the stage's work from shared counters until none is left (`target::take_share`), so a
+/// the stage's work from shared counters until none is left (`queue::take_share`), so a
 /// helper that starts late only finds less to do, and the calling thread never waits for the
 /// pool to start.
 ///
-/// Why not `pool.install` and rayon's own joins: on this project's host (a 2-vCPU VM) a pool
-/// thread that had gone to sleep took 30–60 µs to wake, and each frame had up to three such
-/// waits on its critical path (the frame handed to the pool, the front end's join, the frame
-/// handed back): suzanne 0.87, spider 0.92, cornell_box_sphere 0.93, cube 0.93 of the time
-/// without them (2 threads, medians of 11 paired ratios), sphere_1m 1.01, living_room 0.97.
+/// Why not `pool.install` and rayon's own joins: a pool thread that has gone to sleep is slow
+/// to wake, above all on a VM, and each frame would have up to three such waits on its critical
+/// path (the frame handed to the pool, the front end's join, the frame handed back), which a
+/// small scene's short frame feels most (figures in `docs/architecture.md`).
 pub(crate) struct Team<'p> {
     pool: &'p rayon::ThreadPool,
     helpers: usize,
@@ -73,7 +72,7 @@ impl<'p> Team<'p> {
 
 /// Runs `f(i, item)` once for each of `items` (the first [`limits::MAX_CHUNKS`] of them), on
 /// the team of `pool`: each member takes its own consecutive items first, then what is left of
-/// the others' (`target::take_share`).
+/// the others' (`queue::take_share`).
 pub(crate) fn team_items<T: Send>(
     pool: &rayon::ThreadPool,
     shares: &mut [crate::renderer::queue::Share],
@@ -106,7 +105,7 @@ pub(crate) fn team_items<T: Send>(
 /// How many tiles a member of the tile phase's team takes from the queue at once: a 64-pixel
 /// tile's worth of pixels. Each take is an atomic read-modify-write, a full fence that waits for
 /// the last tiles' stores to the target to drain, so tiny tiles are taken several at a time
-/// (see [`Workers`] for what a fence per tile cost).
+/// (see [`Workers`] on a fence per tile).
 pub(crate) fn tiles_per_job(tile: u32) -> usize {
     (4096 / (tile as usize * tile as usize)).max(1)
 }

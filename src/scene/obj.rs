@@ -19,10 +19,10 @@
 //! smooth (vertices de-duplicated on their `v/vt/vn` triple); any other face gets its flat normal
 //! `normalize(cross(b - a, c - a))`, as `SCENE_SPEC.md` prescribes.
 //!
-//! (`tobj` was the first choice; it was dropped because it panics on some hostile input, e.g.
-//! a `vt` index of 0 with texture coordinates present, or `Kd 1 2` in an MTL, and because it
-//! cannot tell a corner without a normal index from one with. It stays as a dev-dependency
-//! that the tests compare this loader against on well-formed files.)
+//! (A loader of its own rather than `tobj`: that panics on some hostile input, e.g. a `vt`
+//! index of 0 with texture coordinates present, or `Kd 1 2` in an MTL, and cannot tell a
+//! corner without a normal index from one with. `tobj` is a dev-dependency that the tests
+//! compare this loader against on well-formed files.)
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -270,11 +270,11 @@ impl<const MASKED: bool> I8 for I<MASKED> {
 }
 
 // The AVX2 tier's `blend_into`: LLVM turns a blend stored over the memory it loaded into
-// `vmaskmovps`, which AMD's cores before Zen 4 run as microcode: a 12-triangle scene's
-// frame took 1.9 ms on Zen 3, 40% of it on the instruction after that store. An empty
-// `asm!` between the blend and the store hides the pattern and keeps a blend and a plain
-// store (about as fast as the masked store on Intel). The AVX-512 tier keeps its masked
-// stores, which use the mask registers on every CPU that has them.
+// `vmaskmovps`, which AMD's cores before Zen 4 run as microcode, slow enough to dominate a
+// small scene's frame there. An empty `asm!` between the blend and the store hides the
+// pattern and keeps a blend and a plain store (about as fast as the masked store on Intel).
+// The AVX-512 tier keeps its masked stores, which use the mask registers on every CPU that
+// has them.
 #[target_feature(enable = "avx")]
 #[inline]
 fn opaque_ps(mut v: __m256) -> __m256 {

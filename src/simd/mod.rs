@@ -10,7 +10,7 @@
 //! what the CPU has ([`has_avx512`], [`has_avx2`]) and what the options allow. Every
 //! operation of the AVX2 types computes the same bits as its `wide` counterpart (the same
 //! IEEE operations, the same NaN and out-of-range rules), so the image does not depend on the
-//! CPU: the unit tests below check that lane by lane, and `tests/simd.rs` frame by frame.
+//! CPU: the unit tests below check that lane by lane, and `tests/all/simd.rs` frame by frame.
 //! The software prefetch hints (`prefetch`, `prefetch_ptr`) live here too.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
@@ -418,8 +418,8 @@ pub enum Level {
     Avx2,
     /// The same 256-bit kernels compiled with AVX-512 F/VL/BW/DQ on top: still 8 lanes, but
     /// LLVM may use mask registers for compares and blends, EVEX encodings and 512-bit fills,
-    /// and the tile function spills less (the smooth-shaded small scenes gained the most, see
-    /// the README).
+    /// and the tile function spills less (the smooth-shaded small scenes gain the most:
+    /// `docs/performance.md`, "SIMD tiers").
     Avx512,
 }
 
