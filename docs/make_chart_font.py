@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Generates src/chart_font.rs: DejaVu Sans at 12 px as 8-bit coverage bitmaps (ASCII 32..126 and
-a few symbols the charts use), for the PNG charts of src/chart.rs. Needs Pillow and the DejaVu
+"""Generates src/bin/tegula/chart_font.rs: DejaVu Sans at 12 px as 8-bit coverage bitmaps (ASCII 32..126 and
+a few symbols the charts use), for the PNG charts of src/bin/tegula/chart.rs. Needs Pillow and the DejaVu
 fonts (Bitstream Vera licence); run once, the output is committed.
 
 usage: docs/make_chart_font.py [/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf]
@@ -55,6 +55,6 @@ for ch in sorted(chars):
     c = repr(ch) if ch not in "\\'" else ("'\\\\'" if ch == "\\" else "'\\''")
     out.append(f"    Glyph {{ ch: {c}, advance: {adv}, dx: {x0 - 8}, dy: {y0 - 8}, w: {x1 - x0}, h: {y1 - y0}, bits: &[{data}] }},")
 out.append("];")
-dst = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src", "chart_font.rs")
+dst = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "src", "bin", "tegula", "chart_font.rs")
 open(dst, "w").write("\n".join(out) + "\n")
 print("wrote", os.path.normpath(dst), len(chars), "glyphs")
