@@ -140,14 +140,13 @@ impl DepthBound {
     /// A tile of at most this many entries holds few triangles, mostly large ones, and is
     /// first refreshed after [`DepthBound::FIRST_FEW`]; its first ones may already cover
     /// whole blocks. A tile of more holds small ones, which cover little of it after a few:
-    /// refreshed earlier, sphere_100k, stanford_bunny and grid_100k ran 1.9–2.6% more
-    /// instructions (callgrind), refreshes that hid nothing.
+    /// refreshed as early, it would pay for refreshes that hide nothing.
     pub const MANY: usize = 64;
 
-    /// Bin entries before the first refresh of a tile of at most [`DepthBound::MANY`]. Of 4,
-    /// 8, 16, 32 and 64, 16 ran the fewest instructions on suzanne, spider and
-    /// cornell_box_sphere (16.79 against 17.19 M per frame at 64 on suzanne, whose back faces
-    /// are drawn: the SCENE_SPEC scene culls none).
+    /// Bin entries before the first refresh of a tile of at most [`DepthBound::MANY`]: late
+    /// enough for the first triangles to have covered blocks, early enough for the bound to hide
+    /// the back faces drawn after the front ones (the SCENE_SPEC scene culls none). Of 4 to 64,
+    /// 16 ran the fewest instructions on small scenes.
     pub const FIRST_FEW: u32 = 16;
 
     #[cfg(test)]
@@ -200,7 +199,7 @@ impl DepthBound {
         }
     }
 
-    /// Called outside the loop over bin entries (see `pipeline::draw_bins`), so that loop
+    /// Called outside the loop over bin entries (see `draw::draw_bins`), so that loop
     /// keeps its vector registers.
     #[inline(always)]
     fn refresh<F: F8>(&mut self, raster: &TileRaster) {

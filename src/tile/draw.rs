@@ -50,7 +50,7 @@ pub(crate) fn draw_bins<F: F8>(
         let mut k = 0;
         while k < bin.len() {
             // Up to the next refresh, a loop without the refresh in it: as an out-of-line call
-            // there it cost the loop its vector registers (+3% instructions on grid_100k).
+            // there it would cost the loop its vector registers.
             let end = bin.len().min(k + bound.left());
             culled += draw_entries::<F>(raster, rect, c, ci, bin, k..end, bound, draw);
             bound.advance::<F>(end - k, raster);
@@ -66,9 +66,9 @@ pub(crate) fn draw_bins<F: F8>(
 }
 
 /// Fewest bin entries set up together ([`FrameTris::setup8`]); shorter runs are set up one by
-/// one. Of 2, 3 and 4, 4 ran the fewest instructions on suzanne and cornell_box_sphere
-/// (callgrind), whose tiles hold few entries each; 6 and 8 more (both measured on earlier forms
-/// of [`draw_entries`]).
+/// one. Four is where the lanes start to pay in small scenes, whose tiles hold few entries
+/// each: batches of two or three ran more instructions there, and a higher minimum leaves more
+/// of their short runs to the scalar set-up.
 pub(crate) const BATCH_MIN: usize = 4;
 
 /// Sets up and draws entries `range` of chunk `ci`'s bin `bin`, in order, eight at a time where
@@ -103,8 +103,7 @@ pub(crate) fn draw_entries<F: F8>(
             c.tris.prefetch(ci, ahead);
         }
         // A loop per kind of set-up, each with its own `draw`: one loop choosing the set-up per
-        // entry ran more instructions (grid_100k 121.9 and, with the batch built in place,
-        // 123.6 M per frame, against 119.9).
+        // entry runs more instructions, with the batch built in place or not.
         if n >= BATCH_MIN {
             let batch = c.tris.setup8::<F>(refs, bound);
             for (l, &r) in refs.iter().enumerate() {
@@ -127,8 +126,7 @@ pub(crate) fn draw_entries<F: F8>(
 }
 
 /// What [`draw_bins`] does with each triangle it sets up. A trait with an
-/// `#[inline(always)]` method rather than a closure: a closure stayed a call per triangle
-/// (grid_100k: 150 → 276 M instructions per frame).
+/// `#[inline(always)]` method rather than a closure: a closure stays a call per triangle.
 pub(crate) trait DrawTri {
     fn draw(
         &mut self,
@@ -168,8 +166,6 @@ impl<F: F8> DrawTri for DrawDepth<'_, '_, F> {
 
 /// How many bin entries ahead of a group's first the tile loop starts prefetching, a group's
 /// worth. Prefetching the entries right after the group instead (one to three ahead in the
-/// short groups of a small scene) took spider to 1.07 of the time before the eight-lane set-up,
-/// and this distance to 1.00 (one thread, medians of 11 paired ratios, three builds); at 2
-/// threads this distance ran suzanne 0.91, cornell_box_sphere 0.95 and spider 1.02 of that
-/// form's time (medians of 9 paired ratios).
+/// short groups of a small scene) is slower on small scenes, likely because so close ahead the
+/// loads are still in flight when those entries are set up.
 pub(crate) const PREFETCH_AHEAD: usize = 4;

@@ -14,8 +14,9 @@ use crate::tile::worker::{TileCtx, TileWorker};
 
 /// The forward path's opaque pass over a tile: every fragment that passes is shaded when it is
 /// drawn. Out of line and in `wide`'s lanes, like the per-fragment shading (`draw_each`,
-/// `shade_fragment`) it mostly runs: inlined beside the deferred path it made each dispatched
-/// tile kernel a quarter longer (17.6k lines of disassembly, 13.5k without it).
+/// `shade_fragment`) it mostly runs: inlined beside the deferred path, it would make every
+/// dispatched tile kernel much longer for a path that only
+/// [`Shading::Forward`](crate::Shading::Forward) takes.
 #[inline(never)]
 pub(crate) fn forward_tile(wk: &mut TileWorker, c: &TileCtx<'_>, tile: usize, rect: &TileRect) {
     // Every binned light: the depth range is unknown until the tile is drawn.

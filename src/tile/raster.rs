@@ -116,8 +116,8 @@ impl TileRaster {
                 if bx >= full {
                     m = on_target.blend(m, low);
                 }
-                // A tree of comparisons over the lanes, not a loop over a slice of them: half
-                // the instructions of a refresh (mostly at 16 blocks).
+                // A tree of comparisons over the lanes, not a loop over a slice of them: the
+                // loop's bookkeeping would outweigh its comparisons.
                 let a = m.to_array();
                 let v = above(
                     above(above(a[0], a[1]), above(a[2], a[3])),
@@ -156,7 +156,7 @@ impl TileRaster {
         self.draw_v::<f32x8>(r, t, id, alpha);
     }
 
-    /// [`TileRaster::draw`] in the lanes `F` (the dispatcher's choice, see `simd.rs`).
+    /// [`TileRaster::draw`] in the lanes `F` (the dispatcher's choice, see `crate::simd`).
     #[inline(always)]
     pub(crate) fn draw_v<F: F8>(
         &mut self,
@@ -263,15 +263,14 @@ impl TileRaster {
                 }),
             );
         } else if bx1 - bx0 < LANES as i32 {
-            // One column, the commonest case: a call of its own keeps it out of the loop below
-            // (3.5% fewer instructions on grid_100k).
+            // One column, the commonest case: a call of its own keeps it out of the loop below.
             let edges = ColumnEdges::new(t, clipped);
             walk_column::<F>(r, t, &edges, clipped, self.size, &mut write);
         } else if bx1 - bx0 < COLUMNS * LANES as i32 {
             // At most 32 pixels wide (most triangles of a mid-sized mesh, and the parts of
             // bigger ones a tile clips): columns of 8 pixels, each one unaligned group per row,
-            // where the aligned blocks would often take two. Of limits of 16, 24, 32, 64 px
-            // and every width, 32 ran the fewest instructions (callgrind).
+            // where the aligned blocks would often take two. 32 ran fewer instructions than
+            // limits of 16, 24 or 64 px, or columns at every width.
             let edges = ColumnEdges::new(t, clipped);
             let mut x = bx0;
             while x <= bx1 {

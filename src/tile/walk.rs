@@ -123,7 +123,7 @@ impl<F: F8> DepthWrite<'_, F> {
 
 /// The depth test `LESS` of `z` in the lanes `cov` against `d`, and the depth and id `id_v`
 /// stores where it passes, without a branch (on the coverage, the test, or a column's ends,
-/// where one mispredicted): where no lane passes they write back what was there.
+/// where one would mispredict): where no lane passes they write back what was there.
 #[inline(always)]
 pub(crate) fn store_blind<F: F8>(
     d: &mut [f32; LANES],
@@ -403,7 +403,7 @@ pub(crate) fn walk_column<F: F8>(
     let lane_i = F::I::new(LANE_I);
     // Rows `dy_lo..=dy_hi` (from `by0`) are the only ones where every edge has a lane of the
     // column inside it: a row outside them has no coverage, so the loop skips it. The top
-    // and bottom rows of a column's box are often empty (teapot: 40% of the rows walked).
+    // and bottom rows of a column's box are often empty.
     let dx = (bx0 - e.bbox[0]) as i64;
     let ek = [
         e.ek[0] + t.a[0] as i64 * dx,
@@ -418,8 +418,7 @@ pub(crate) fn walk_column<F: F8>(
         m0[k] = ek[k] + ak.max(0) * w;
         out |= m0[k] + bk.max(0) * h < 0;
     }
-    // Columns of at most 3 rows walk them all: the bound costs more than it skips there
-    // (grid_100k 1.04 with it, 0.93 without, against before the bounds).
+    // Columns of at most 3 rows walk them all: the bound costs more than it skips there.
     let (dy_lo, dy_hi) = if h >= 3 {
         ColumnEdges::<F>::rows(t, m0, h as i32)
     } else {
@@ -438,15 +437,15 @@ pub(crate) fn walk_column<F: F8>(
     let step = e.step;
     let px = F::I::splat(px0) + lane_i;
     // The sign bit in the lanes outside the box, so that one OR with the edges marks them
-    // uncovered (an AND with a box mask compiled to a pack and an unpack per row).
+    // uncovered (an AND with a box mask compiles to a pack and an unpack per row).
     let out_box = !(px.cmp_gt(F::I::splat(bx0 - 1)) & px.cmp_lt(F::I::splat(bx1 + 1)))
         & F::I::splat(i32::MIN);
     let fx = F::from_i32(px) - F::splat(t.x_ref);
     let zrow = F::splat(t.z.c) + F::splat(t.z.dx) * fx;
     let unorm = t.flags & FLAG_UNORM_DEPTH != 0;
     let py0 = by0 + dy_lo;
-    // Cut-outs: a loop of their own, through the lane-by-lane alpha test (one merged with
-    // the loop below cost spider and suzanne 12% more instructions per frame).
+    // Cut-outs: a loop of their own, through the lane-by-lane alpha test (merged with the
+    // loop below, it would slow every column, cut-out or not).
     if t.flags & FLAG_ALPHA_TEST != 0 {
         for py in py0..=by0 + dy_hi {
             let [e0, e1, e2] = ev;
@@ -471,7 +470,7 @@ pub(crate) fn walk_column<F: F8>(
         vis,
         size,
         lx: lx as usize,
-        // Exclusive: an inclusive range's exhaustion flag cost three instructions a row.
+        // Exclusive: an inclusive range's exhaustion flag costs instructions every row.
         py: py0..by0 + dy_hi + 1,
         id_v: f.id_v,
     };
@@ -512,8 +511,8 @@ impl<F: F8> ColumnRows<'_, F> {
         let rows = self.depth.chunks_exact_mut(self.size);
         let rows = rows.zip(self.vis.chunks_exact_mut(self.size));
         let lanes = self.lx..self.lx + LANES;
-        // The row as a float, stepped: exact (rows are far below 2^24), and one addition
-        // where the conversion took two instructions a row.
+        // The row as a float, stepped: exact (rows are far below 2^24), and one addition a
+        // row where the conversion takes two instructions.
         let mut fpy = self.py.start as f32;
         for (_, (d, v)) in self.py.zip(rows) {
             let (Some(d), Some(v)) = (d.get_mut(lanes.clone()), v.get_mut(lanes.clone())) else {

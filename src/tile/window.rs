@@ -10,8 +10,8 @@ use crate::bins::grid::TileGrid;
 /// disjoint, so each can go to a different thread like the `&mut [T]` it stands for.
 ///
 /// A list of per-row slices would do the same without `unsafe`, but building it is serial
-/// work before the tile phase can start: 32,400 slices at 1920x1080 with 64-pixel tiles took
-/// 57 µs a frame, 5% of a 12-triangle scene's frame at 2 threads.
+/// work before the tile phase can start, one slice per row of every tile (32,400 at 1920×1080
+/// with 64-pixel tiles): a visible share of a small scene's frame.
 pub struct TileWindow<'a, T> {
     pub(crate) ptr: std::ptr::NonNull<T>,
     width: usize,
@@ -54,8 +54,8 @@ impl<'a, T> TileWindow<'a, T> {
     }
 
     /// Sets every pixel of the window to `v`. A window of a common tile width gets an
-    /// unrolled store per row: through `[T]::fill`, whose loop handles any length, a frame of
-    /// empty 32-pixel tiles ran twice the instructions.
+    /// unrolled store per row: through `[T]::fill`, whose loop handles any length, the fill of
+    /// an empty tile runs many more instructions.
     #[inline(always)]
     pub fn fill(&mut self, v: T)
     where
@@ -99,9 +99,8 @@ impl<'a, T> TileWindow<'a, T> {
 
     /// Calls `hint` with an address in each cache line that holds a byte of the window's rows
     /// (pointer arithmetic only: none is read), row by row, each row's lines in order. (One
-    /// line offset at a time down all the rows, with as few instructions, ran suzanne's and
-    /// cube's frames 1.07-1.14 times as long: a tile's first rows, written first, were the last
-    /// to be complete.)
+    /// line offset at a time down all the rows, with as few instructions, is slower: a tile's
+    /// first rows, written first, are then the last to be complete.)
     #[inline(always)]
     pub(crate) fn lines(&self, mut hint: impl FnMut(*const u8)) {
         let bytes = self.width * std::mem::size_of::<T>();
@@ -113,8 +112,7 @@ impl<'a, T> TileWindow<'a, T> {
         if stride % 64 == 0 {
             // Every row starts as far into a line as the first, so every row spans the same
             // number of lines: one hint per line from an unrolled loop. The general form below
-            // spends more on its loop than on its hints (suzanne 21.1 against 19.7 M
-            // instructions a frame; a frame of empty tiles 1.03-1.22 times as long).
+            // spends more on its loop than on its hints.
             let skew = base as usize % 64;
             let first = base.wrapping_sub(skew);
             let h = self.height;

@@ -157,9 +157,7 @@ impl<'a> TriData<'a> {
     ///
     /// Why planes: the normal `Σ nᵢ·βᵢ` is that sum divided by `q`, and a positive scale does
     /// not change a direction, so the normal needs neither the division by `q` nor the weights
-    /// per pixel: three plane evaluations and the normalization (frames of small smooth
-    /// meshes ran 3-7% faster than with the weights: suzanne, cornell_box_sphere,
-    /// transparency_d_tr, spider).
+    /// per pixel: three plane evaluations and the normalization.
     #[inline]
     pub fn normal_planes(&self, a: &TriAttr) -> NormalPlanes {
         normal_planes_of(self.normals, a)
@@ -223,8 +221,8 @@ impl<'a> TriData<'a> {
         let mut albedo = self.diffuse;
         if let Some((tc, tex)) = &self.uv {
             let uv: Vec2 = tc[0] * b.x + tc[1] * b.y + tc[2] * b.z;
-            // The default filter inline (the code the renderer had before filters), the others
-            // out of line, so the bilinear path pays one predictable compare.
+            // The default filter inline, the others out of line, so the bilinear path pays one
+            // predictable compare.
             let texel = if self.filter == Filter::Bilinear {
                 sample_bilinear(tex, uv)
             } else {
@@ -289,17 +287,16 @@ pub(crate) struct AttrCache<'a> {
     attr: [Option<(TriAttr, TriData<'a>, NormalPlanes)>; CACHE_SLOTS],
 }
 
-/// Slots of [`AttrCache`] (a power of two). 32 measured best of 8 to 64: fewer share slots
-/// on big meshes, more cost their set-up per tile on small scenes.
+/// Slots of [`AttrCache`] (a power of two). Of 8 to 64, 32 ran best: with fewer, a big mesh's
+/// triangles share slots; with more, a small scene pays more per tile to set the slots up.
 pub(crate) const CACHE_SLOTS: usize = 32;
 
 /// Slots of [`NormalCache`] (a power of two). More than [`CACHE_SLOTS`]: a slot is under a
-/// third the size, and the worker keeps the cache, so a tile resets only the ids (sphere_1m
-/// missed 209 k times per frame at 128 slots, 256 k at 32, 196 k at 4096, set up one by one).
-/// The batches need more: the ids noted for a batch claim their slots together, and at 128
-/// slots their collisions cost sphere_1m 56 k scalar set-ups a frame. 512 slots (32 KB of
-/// set-ups per worker) ran sphere_1m in 426.3 M instructions per frame and sphere_100k in
-/// 112.1, 256 slots in 428.0 and 115.0 (more than at 128 one by one: 113.6).
+/// third the size, and the worker keeps the cache, so a tile resets only the ids; on a big
+/// mesh, where nearly every pixel shows a triangle of its own, more slots miss less. The
+/// batches need more still: the ids noted for a batch claim their slots together, and with
+/// too few slots their collisions send triangles back to the scalar set-up. 512 slots are
+/// 32 KB of set-ups per worker.
 pub(crate) const NORMAL_SLOTS: usize = 512;
 
 /// Pixels per drawn triangle at most where [`NormalCache::batch_for`] chooses batches.

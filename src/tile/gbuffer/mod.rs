@@ -89,7 +89,7 @@ impl GBuffer {
     }
 
     /// Interpolates the visible triangle's attributes at every covered pixel of the tile, in
-    /// the lanes `F` (the dispatcher's choice, see `simd.rs`).
+    /// the lanes `F` (the dispatcher's choice, see `crate::simd`).
     #[inline(always)]
     pub(crate) fn fill_v<F: F8>(
         &mut self,
@@ -116,7 +116,7 @@ impl GBuffer {
                 let ids = group.to_array();
                 let first = ids[0] as u32;
                 // Eight pixels of one triangle (or none): skip, or one 8-wide pass. A fast path
-                // the masked loop below would also cover, at 7% more instructions per frame.
+                // the masked loop below would also cover, at more instructions per group.
                 let same = F::I::from_wide(group).cmp_eq(F::I::splat(ids[0])).all();
                 if same && first == NO_TRIANGLE {
                     gx += 1;

@@ -189,8 +189,8 @@ pub(crate) fn run_length<F: F8>(
 /// What a layout of normals alone needs of one triangle ([`normals_to`]): the reference
 /// point, the normal planes, the face normal and whether it is smooth: 60 bytes against an
 /// [`AttrCache`] slot's 200, which also keeps the weight planes, material and texture data
-/// that the fused pass never reads, and gathers them on every miss (sphere_1m misses ~200 k
-/// times per frame there: nearly each pixel shows a triangle of its own).
+/// that the fused pass never reads, and gathers them on every miss (and a big mesh misses
+/// often: nearly each pixel shows a triangle of its own).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct NormalTri {
     /// The normal planes ([`TriData::normal_planes`]); unset (zero) where not `smooth`.
@@ -222,9 +222,9 @@ impl NormalTri {
     /// [`NormalTri::set_up`] of the triangles `ids` (at most eight), handed to `put(lane,
     /// set-up)`: the same values, to the bit, set up together in lanes ([`attr_planes8`]) where
     /// the triangles have per-vertex normals and fit the lanes, one by one where not (stored
-    /// triangles, large ones, flat normals). On sphere_1m a lane ran ~175 instructions
-    /// against the scalar set-up's ~280: gathering into the lanes and storing out of them
-    /// stays per triangle.
+    /// triangles, large ones, flat normals). A lane costs less than a scalar set-up, though
+    /// far more than an eighth of one: gathering into the lanes and storing out of them stays
+    /// per triangle.
     #[inline(always)]
     pub(crate) fn set_up8<F: F8>(
         ids: &[u32],
@@ -268,8 +268,8 @@ impl NormalTri {
             }
         }
         let p = attr_planes8::<F>(&corners, set, &tris.vp);
-        // Loops, not `array::from_fn` or `fold`: their closures stayed calls, compiled without
-        // the caller's target features, and so were the lane operations inside them.
+        // Loops, not `array::from_fn` or `fold`: their closures stay calls, compiled without
+        // the caller's target features, and so are the lane operations inside them.
         let mut flat = F::I::splat(-1);
         let mut planes = [[[0f32; 8]; 3]; 3];
         for k in 0..3 {
@@ -290,7 +290,7 @@ impl NormalTri {
                 continue;
             }
             let smooth = smooth >> l & 1 != 0;
-            // Indexed in place: `planes.map` copied the whole array for each lane.
+            // Indexed in place: `planes.map` copies the whole array for each lane.
             let p = &planes;
             let plane = |k: usize| Plane {
                 c: p[k][0][l],
@@ -363,8 +363,7 @@ impl NormalCache {
     /// Chooses how the next tile's triangles are set up, from how many the tile drew in the
     /// pixels of `rect`: in batches where it drew one triangle per [`BATCH_PIXELS`] pixels or
     /// more, one by one otherwise. The scan that notes the ids costs a few instructions per
-    /// group of eight pixels, which tiles of larger triangles do not win back (batched
-    /// everywhere, cornell_box_sphere ran 25.6 M instructions per frame against 23.2).
+    /// group of eight pixels, which tiles of larger triangles do not win back.
     #[inline(always)]
     pub(crate) fn batch_for(&mut self, drawn: usize, rect: &TileRect) {
         let pixels = rect.w.max(0) as usize * rect.h.max(0) as usize;
@@ -435,7 +434,7 @@ impl NormalCache {
 
 /// The part of [`TriLanes`] that a layout of normals alone needs: the normal planes (or the
 /// face normal) of one row, splatted. Kept apart so that those paths splat none of the weight
-/// planes (which LLVM hoisted above the branch that skipped them).
+/// planes (which LLVM hoists above a branch that skips them).
 pub(crate) struct NormalLanes<F: F8> {
     pub(crate) x_ref: F,
     /// `(c, dx, dy · fy)` of the normal planes, x, y and z.

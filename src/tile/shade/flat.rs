@@ -227,7 +227,7 @@ impl<F: F8> OneLight<F> {
         };
         let plain =
             !layout.albedo && !layout.material && p.encoding == Encoding::Linear && !p.emissive;
-        // `if`, not `bool::then`: its closure was compiled out of line, without AVX2.
+        // `if`, not `bool::then`: its closure is compiled out of line, without AVX2.
         if !plain {
             return None;
         }
@@ -244,7 +244,7 @@ impl<F: F8> OneLight<F> {
     }
 
     /// [`lit`]'s colour of normals `n` with one light and material 0's diffuse colour.
-    /// Written out, not `array::from_fn`: its closure was compiled out of line, without AVX2.
+    /// Written out, not `array::from_fn`: its closure is compiled out of line, without AVX2.
     #[inline(always)]
     pub(crate) fn rgb(&self, n: [F; 3]) -> [F; 3] {
         let (a, c, m) = (self.ambient, self.color, self.diffuse);

@@ -360,7 +360,7 @@ pub(crate) fn directional_groups<F: F8>(
                 group8::<F>(&g.normal[1], i),
                 group8::<F>(&g.normal[2], i),
             ];
-            // `if`, not `bool::then`: its closure was compiled out of line, without AVX2.
+            // `if`, not `bool::then`: its closure is compiled out of line, without AVX2.
             let albedo = if layout.albedo {
                 Some([
                     group8::<F>(&g.albedo[0], i),
