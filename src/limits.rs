@@ -3,7 +3,8 @@
 //! The rasterizer works in fixed point with [`SUBPIXEL_BITS`] fractional bits. Coordinates are
 //! taken relative to the centre of the target, so the representable range is symmetric. Per
 //! tile, the edge functions are stepped in whole pixels with 32-bit integers; the bounds below
-//! are chosen so that this never overflows (see `raster.rs` for the proof of the step bound).
+//! are chosen so that this never overflows (see `src/tile/raster.rs` for the proof of the step
+//! bound).
 
 /// Fractional bits of the snapped vertex coordinates (D3D11 requires exactly 8).
 pub const SUBPIXEL_BITS: u32 = 8;

@@ -315,8 +315,8 @@ pub(crate) struct ColumnEdges<F: F8> {
     /// The edges at `(bx0, by0)` (an edge inside the whole box may not fit 32 bits).
     ek: [i64; 3],
     /// `-1` for an edge the box needs tested, `0` for one inside all of it: by the overflow
-    /// bound (module comment) the values of a tested edge fit 32 bits within the box, and an
-    /// untested one's lanes stay 0, so they are covered.
+    /// bound (`tile::raster`'s module comment) the values of a tested edge fit 32 bits within
+    /// the box, and an untested one's lanes stay 0, so they are covered.
     test: [i32; 3],
     /// Per lane `lane · a` of the tested edges.
     lane_a: [F::I; 3],
@@ -430,7 +430,7 @@ pub(crate) fn walk_column<F: F8>(
     let mut ev = [F::I::splat(0); 3];
     for k in 0..3 {
         // Lane 0 sits at px0 <= bx0, at most 7 pixels left of the column (see the overflow
-        // bound in the module comment).
+        // bound in `tile::raster`'s module comment).
         let e0 = (ek[k] + t.a[k] as i64 * (px0 - bx0) as i64 + t.b[k] as i64 * dy_lo as i64) as i32;
         ev[k] = F::I::splat(e0 & e.test[k]) + e.lane_a[k];
     }
