@@ -4,7 +4,8 @@
 //! when its runner is given.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::Instant;
 
 use clap::Args;
@@ -16,15 +17,19 @@ use tegula::{
 use crate::chart;
 use crate::common::{load, median, with_suffix};
 
+// The command's arguments (`tegula chart --help`).
 #[derive(Args)]
 pub(crate) struct ChartArgs {
-    /// OBJ models, rendered as SCENE_SPEC.md prescribes (default: a few of ../shared/models).
+    /// OBJ models, or folders searched for `.obj` files (sub-folders included, in name order),
+    /// each rendered as SCENE_SPEC.md prescribes (grey albedo, the spec's light).
+    #[arg(long, value_name = "DIR|OBJ", num_args = 1..)]
     models: Vec<PathBuf>,
     /// Also render this model with its materials (textures) for the texture-filter settings.
-    #[arg(long)]
+    #[arg(long, value_name = "MODEL.obj")]
     textured: Option<PathBuf>,
-    /// Output folder.
-    #[arg(long, default_value = "chart")]
+    /// Output folder (created if missing): knobs.md, knobs.jsonl, the charts and llvmpipe's
+    /// frames.
+    #[arg(long, default_value = "chart", value_name = "DIR")]
     out: PathBuf,
     /// Reference rays per pixel along each axis (N×N stratified).
     #[arg(long, default_value_t = 8)]
@@ -35,9 +40,10 @@ pub(crate) struct ChartArgs {
     /// Interleaved rounds over all settings; the best round's median is reported.
     #[arg(long, default_value_t = 3)]
     rounds: usize,
-    /// The llvmpipe harness (../shared/peers/llvmpipe/run.sh; used when it and
-    /// $PEERS_WORK/llvmpipe/lp_bench exist).
-    #[arg(long)]
+    /// The llvmpipe runner, run as `RUNNER MODEL.obj W H FRAMES THREADS PREFIX` once per round
+    /// for each --models model: it writes PREFIX.png and PREFIX.depth.f32 and prints JSON with
+    /// "median_ms" on its last stdout line. Without it llvmpipe's points are skipped.
+    #[arg(long, value_name = "RUNNER")]
     llvmpipe: Option<PathBuf>,
     /// Image width in pixels.
     #[arg(long, short = 'W', default_value_t = 640)]
@@ -49,6 +55,9 @@ pub(crate) struct ChartArgs {
     #[arg(long, default_value_t = 0)]
     threads: usize,
 }
+
+/// How deep `--models` folders are searched.
+const MAX_FOLDER_DEPTH: usize = 8;
 
 /// One point of the knob chart.
 struct KnobPoint {
@@ -98,248 +107,56 @@ fn knob_settings(textured: bool) -> Vec<(String, RenderOptions)> {
 /// Runs the command.
 pub(crate) fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
     tegula::validate_size(a.width, a.height)?;
-    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
-    let mut models: Vec<(PathBuf, bool)> = a.models.iter().map(|m| (m.clone(), false)).collect();
-    if models.is_empty() {
-        for m in [
-            "stanford_bunny/stanford-bunny.obj",
-            "spot/cow.obj",
-            "living_room/living_room.obj",
-        ] {
-            let p = shared.join("models").join(m);
-            if p.is_file() {
-                models.push((p, false));
-            }
-        }
-    }
+    let mut models: Vec<(PathBuf, bool)> = model_files(&a.models)?
+        .into_iter()
+        .map(|m| (m, false))
+        .collect();
     if let Some(t) = &a.textured {
         models.push((t.clone(), true));
     }
     if models.is_empty() {
         return Err(tegula::Error::InvalidParameter(
-            "no models given and none found in ../shared/models".into(),
+            "no models: give --models DIR|OBJ... (or --textured MODEL.obj)".into(),
         ));
     }
-    let io = |p: &PathBuf, e: std::io::Error| tegula::Error::Io {
-        path: p.clone(),
-        source: e,
+    std::fs::create_dir_all(&a.out).map_err(|e| io_error(&a.out, e))?;
+    let llvmpipe = match &a.llvmpipe {
+        Some(runner) if runner.is_file() => Some(Llvmpipe {
+            runner,
+            width: a.width,
+            height: a.height,
+            frames: a.frames.max(1),
+            threads: if a.threads == 0 {
+                std::thread::available_parallelism().map_or(1, |n| n.get())
+            } else {
+                a.threads
+            },
+        }),
+        Some(runner) => {
+            return Err(tegula::Error::InvalidParameter(format!(
+                "--llvmpipe {}: no such file",
+                runner.display()
+            )))
+        }
+        None => {
+            eprintln!("tegula chart: no --llvmpipe runner given: llvmpipe's points are skipped");
+            None
+        }
     };
-    std::fs::create_dir_all(&a.out).map_err(|e| io(&a.out, e))?;
-    let lp_run = a
-        .llvmpipe
-        .clone()
-        .unwrap_or_else(|| shared.join("peers/llvmpipe/run.sh"));
-    let work = std::env::var("PEERS_WORK").unwrap_or_else(|_| "/tmp/tegula-peers".into());
-    let have_lp = lp_run.is_file() && PathBuf::from(&work).join("llvmpipe/lp_bench").is_file();
     let mut table = String::from(
         "| model | setting | median ms | colour RMSE | PSNR dB | coverage error | depth error (mean / p99, scene units) | Pareto front |\n|---|---|---:|---:|---:|---:|---:|---|\n",
     );
     let mut json = String::new();
     for (path, textured) in &models {
-        let opts = if *textured {
-            LoadOptions::default()
-        } else {
-            LoadOptions::scene_spec()
-        };
-        let scene = load(path, &opts)?;
-        let bounds = scene.bounds.ok_or_else(|| {
-            tegula::Error::InvalidParameter(format!("{}: no finite vertex", path.display()))
-        })?;
-        let camera = Camera::frame(&bounds, None, None)?;
         let name = path
             .file_stem()
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default()
             + if *textured { " (materials)" } else { "" };
-        eprintln!(
-            "tegula chart: {name}: reference {0}x{0} rays per pixel",
-            a.reference
-        );
-        let bvh = Bvh::build(&scene);
-        let mut refr = Renderer::new(RenderOptions {
-            threads: a.threads,
-            encoding: Encoding::Linear,
-            background: [0, 0, 0, 0],
-            ..RenderOptions::default()
-        })?;
-        let mut reference = Framebuffer::new(a.width, a.height, false)?;
-        let view = refr.reference_into(&scene, &bvh, &camera, reference.target(), a.reference)?;
-        // Every setting's renderer and its first frame (the error is measured on it), then
-        // `rounds` interleaved rounds of timed frames: the best round's median counts, so all
-        // settings are timed in the same window of a noisy machine.
-        let mut runs = vec![];
-        let mut points: Vec<KnobPoint> = Vec::new();
-        for (setting, mut o) in knob_settings(*textured) {
-            o.threads = a.threads;
-            let mut r = Renderer::new(o.clone())?;
-            let mut fb = Framebuffer::new(a.width, a.height, true)?;
-            r.render(&scene, &camera, &mut fb)?;
-            let err = reference_error(&fb, o.depth, &camera, &reference, &view)?;
-            points.push(KnobPoint {
-                setting,
-                ms: f64::INFINITY,
-                err,
-            });
-            runs.push((r, fb));
-        }
-        // llvmpipe (SCENE_SPEC scenes only: the harness draws the spec's shading) runs once
-        // per round too; its harness reports the median frame time on its last stdout line.
-        let use_lp = have_lp && !*textured;
-        let lp_prefix = a.out.join(format!("llvmpipe-{}", name.replace(' ', "_")));
-        let lp_threads = if a.threads == 0 {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
-        } else {
-            a.threads
-        };
-        let run_lp = || -> tegula::Result<(Option<f64>, String)> {
-            let out = std::process::Command::new(&lp_run)
-                .arg(path)
-                .args([
-                    a.width.to_string(),
-                    a.height.to_string(),
-                    a.frames.max(1).to_string(),
-                    lp_threads.to_string(),
-                ])
-                .arg(&lp_prefix)
-                .output()
-                .map_err(|e| io(&lp_run, e))?;
-            let stdout = String::from_utf8_lossy(&out.stdout);
-            let last = stdout.lines().last().unwrap_or("").to_string();
-            let ms = last
-                .split("\"median_ms\":")
-                .nth(1)
-                .and_then(|r| r.split([',', '}']).next())
-                .and_then(|v| v.trim().parse::<f64>().ok());
-            Ok((ms, last))
-        };
-        let (mut lp_ms, mut lp_last) = (None::<f64>, String::new());
-        for _ in 0..a.rounds.max(1) {
-            if use_lp {
-                let (ms, last) = run_lp()?;
-                lp_ms = match (lp_ms, ms) {
-                    (Some(a), Some(b)) => Some(a.min(b)),
-                    (a, b) => a.or(b),
-                };
-                lp_last = last;
-            }
-            for ((r, fb), p) in runs.iter_mut().zip(&mut points) {
-                let mut t = vec![];
-                for _ in 0..a.frames.max(1) {
-                    let t0 = Instant::now();
-                    r.render(&scene, &camera, fb)?;
-                    t.push(t0.elapsed().as_secs_f64() * 1e3);
-                }
-                p.ms = p.ms.min(median(t));
-            }
-        }
-        for p in &points {
-            eprintln!("  {}: {:.3} ms, {}", p.setting, p.ms, p.err.to_json());
-        }
-        let mut lp_point = None;
-        if use_lp {
-            let png = with_suffix(&lp_prefix, ".png");
-            let depth = with_suffix(&lp_prefix, ".depth.f32");
-            if let (Some(ms), Ok(mut fb)) = (lp_ms, Framebuffer::load(&png, Some(&depth))) {
-                // Coverage from depth (1.0 is the clear), as alpha like tegula's.
-                if let Some(d) = fb.depth.clone() {
-                    for (c, d) in fb.color.iter_mut().zip(d) {
-                        c[3] = if d < 1.0 { 255 } else { 0 };
-                    }
-                }
-                let err = reference_error(&fb, DepthFormat::D32f, &camera, &reference, &view)?;
-                eprintln!("  llvmpipe: {ms:.3} ms, {}", err.to_json());
-                lp_point = Some(KnobPoint {
-                    setting: "llvmpipe".into(),
-                    ms,
-                    err,
-                });
-            } else {
-                eprintln!("  llvmpipe: no result ({lp_last})");
-            }
-        }
-        type Metric = fn(&ReferenceError) -> f64;
-        let metrics: [(&str, &str, Metric, bool); 2] = [
-            ("colour", "colour RMSE (8-bit levels)", |e| e.rmse, false),
-            (
-                "depth",
-                "mean view-depth error (scene units)",
-                |e| e.depth_error,
-                true,
-            ),
-        ];
-        let mut fronts = vec![];
-        for (key, label, metric, log_y) in metrics {
-            // Pareto front: no other setting is both at least as fast and at least as close,
-            // and strictly better in one.
-            let pareto: Vec<bool> = points
-                .iter()
-                .map(|p| {
-                    let (pe, qe) = (metric(&p.err), |q: &KnobPoint| metric(&q.err));
-                    !points
-                        .iter()
-                        .any(|q| q.ms <= p.ms && qe(q) <= pe && (q.ms < p.ms || qe(q) < pe))
-                })
-                .collect();
-            let mut front: Vec<&KnobPoint> = points
-                .iter()
-                .zip(&pareto)
-                .filter(|(_, &f)| f)
-                .map(|(p, _)| p)
-                .collect();
-            front.sort_by(|a, b| a.ms.total_cmp(&b.ms));
-            let floor = |v: f64| if log_y { v.max(1e-9) } else { v };
-            let mut series = vec![
-                chart::Series {
-                    name: "settings".into(),
-                    color: "#1f77b4",
-                    style: chart::Style::Points,
-                    points: points
-                        .iter()
-                        .map(|p| (p.ms, floor(metric(&p.err)), p.setting.clone()))
-                        .collect(),
-                },
-                chart::Series {
-                    name: "Pareto front".into(),
-                    color: "#d62728",
-                    style: chart::Style::Line,
-                    points: front
-                        .iter()
-                        .map(|p| (p.ms, floor(metric(&p.err)), String::new()))
-                        .collect(),
-                },
-            ];
-            if let Some(p) = &lp_point {
-                series.push(chart::Series {
-                    name: "llvmpipe".into(),
-                    color: "#2ca02c",
-                    style: chart::Style::Points,
-                    points: vec![(p.ms, floor(metric(&p.err)), "llvmpipe".into())],
-                });
-            }
-            let c = chart::Chart {
-                title: format!(
-                    "{name}: time vs {key} error, {0}x{0}-ray reference ({1}x{2})",
-                    a.reference, a.width, a.height
-                ),
-                x_label: "median frame time (ms)".into(),
-                y_label: label.into(),
-                log_x: true,
-                log_y,
-                series,
-                vlines: vec![],
-            };
-            let svg = a.out.join(format!(
-                "knobs-{}-{key}.svg",
-                name.replace([' ', '(', ')'], "")
-            ));
-            let png = c.write(&svg).map_err(|e| io(&svg, e))?;
-            eprintln!(
-                "tegula chart: wrote {} and {}",
-                svg.display(),
-                png.display()
-            );
-            fronts.push(pareto);
-        }
+        // llvmpipe draws SCENE_SPEC scenes only: its harness knows the spec's shading alone.
+        let lp = llvmpipe.as_ref().filter(|_| !*textured);
+        let (points, lp_point) = measure(&a, path, *textured, &name, lp)?;
+        let fronts = write_charts(&a, &name, &points, lp_point.as_ref())?;
         // One front per metric: colour, then depth.
         let rows = points
             .iter()
@@ -374,9 +191,297 @@ pub(crate) fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
         }
     }
     let md = a.out.join("knobs.md");
-    std::fs::write(&md, &table).map_err(|e| io(&md, e))?;
+    std::fs::write(&md, &table).map_err(|e| io_error(&md, e))?;
     let jl = a.out.join("knobs.jsonl");
-    std::fs::write(&jl, &json).map_err(|e| io(&jl, e))?;
+    std::fs::write(&jl, &json).map_err(|e| io_error(&jl, e))?;
     print!("{table}");
     Ok(())
+}
+
+fn io_error(p: &Path, e: std::io::Error) -> tegula::Error {
+    tegula::Error::Io {
+        path: p.to_path_buf(),
+        source: e,
+    }
+}
+
+/// The `--models` arguments as OBJ files: files as given, folders searched for `.obj` files
+/// (sorted by path, each file once).
+fn model_files(args: &[PathBuf]) -> tegula::Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = Vec::new();
+    for p in args {
+        let meta = std::fs::metadata(p).map_err(|e| io_error(p, e))?;
+        let found = if meta.is_dir() {
+            let mut found = vec![];
+            find_objs(p, MAX_FOLDER_DEPTH, &mut found).map_err(|e| io_error(p, e))?;
+            if found.is_empty() {
+                return Err(tegula::Error::InvalidParameter(format!(
+                    "--models {}: no .obj file in the folder",
+                    p.display()
+                )));
+            }
+            found.sort();
+            found
+        } else {
+            vec![p.clone()]
+        };
+        for f in found {
+            if !files.contains(&f) {
+                files.push(f);
+            }
+        }
+    }
+    Ok(files)
+}
+
+/// Appends the `.obj` files under `dir` to `out`, `depth` folder levels down at most.
+fn find_objs(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    for entry in std::fs::read_dir(dir)? {
+        let path = entry?.path();
+        if path.is_dir() {
+            if depth > 0 {
+                find_objs(&path, depth - 1, out)?;
+            }
+        } else if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("obj"))
+        {
+            out.push(path);
+        }
+    }
+    Ok(())
+}
+
+/// The llvmpipe runner of `--llvmpipe` and what it is run with.
+struct Llvmpipe<'a> {
+    runner: &'a Path,
+    width: u32,
+    height: u32,
+    frames: usize,
+    threads: usize,
+}
+
+impl Llvmpipe<'_> {
+    /// Renders `model` to `prefix`.png and .depth.f32: the median frame time when the runner's
+    /// last stdout line has one, and that line (or why there is none).
+    fn run(&self, model: &Path, prefix: &Path) -> tegula::Result<(Option<f64>, String)> {
+        let out = Command::new(self.runner)
+            .arg(model)
+            .args([
+                self.width.to_string(),
+                self.height.to_string(),
+                self.frames.to_string(),
+                self.threads.to_string(),
+            ])
+            .arg(prefix)
+            .output()
+            .map_err(|e| io_error(self.runner, e))?;
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let last = stdout.lines().last().unwrap_or("").to_string();
+        let ms = last
+            .split("\"median_ms\":")
+            .nth(1)
+            .and_then(|r| r.split([',', '}']).next())
+            .and_then(|v| v.trim().parse::<f64>().ok());
+        if ms.is_none() && !out.status.success() {
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            let why = stderr.lines().last().unwrap_or("").to_string();
+            return Ok((None, format!("{}: {why}", out.status)));
+        }
+        Ok((ms, last))
+    }
+}
+
+/// Every setting of `knob_settings` on one model: its error against the reference and its
+/// best round's median time, and llvmpipe's point when `lp` is given and it gave a result.
+fn measure(
+    a: &ChartArgs,
+    path: &Path,
+    textured: bool,
+    name: &str,
+    lp: Option<&Llvmpipe>,
+) -> tegula::Result<(Vec<KnobPoint>, Option<KnobPoint>)> {
+    let opts = if textured {
+        LoadOptions::default()
+    } else {
+        LoadOptions::scene_spec()
+    };
+    let scene = load(path, &opts)?;
+    let bounds = scene.bounds.ok_or_else(|| {
+        tegula::Error::InvalidParameter(format!("{}: no finite vertex", path.display()))
+    })?;
+    let camera = Camera::frame(&bounds, None, None)?;
+    eprintln!(
+        "tegula chart: {name}: reference {0}x{0} rays per pixel",
+        a.reference
+    );
+    let bvh = Bvh::build(&scene);
+    let mut refr = Renderer::new(RenderOptions {
+        threads: a.threads,
+        encoding: Encoding::Linear,
+        background: [0, 0, 0, 0],
+        ..RenderOptions::default()
+    })?;
+    let mut reference = Framebuffer::new(a.width, a.height, false)?;
+    let view = refr.reference_into(&scene, &bvh, &camera, reference.target(), a.reference)?;
+    // Every setting's renderer and its first frame (the error is measured on it), then
+    // `rounds` interleaved rounds of timed frames: the best round's median counts, so all
+    // settings are timed in the same window of a noisy machine.
+    let mut runs = vec![];
+    let mut points: Vec<KnobPoint> = Vec::new();
+    for (setting, mut o) in knob_settings(textured) {
+        o.threads = a.threads;
+        let mut r = Renderer::new(o.clone())?;
+        let mut fb = Framebuffer::new(a.width, a.height, true)?;
+        r.render(&scene, &camera, &mut fb)?;
+        let err = reference_error(&fb, o.depth, &camera, &reference, &view)?;
+        points.push(KnobPoint {
+            setting,
+            ms: f64::INFINITY,
+            err,
+        });
+        runs.push((r, fb));
+    }
+    // llvmpipe runs once per round too.
+    let lp_prefix = a.out.join(format!("llvmpipe-{}", name.replace(' ', "_")));
+    let (mut lp_ms, mut lp_last) = (None::<f64>, String::new());
+    for _ in 0..a.rounds.max(1) {
+        if let Some(lp) = lp {
+            let (ms, last) = lp.run(path, &lp_prefix)?;
+            lp_ms = match (lp_ms, ms) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            lp_last = last;
+        }
+        for ((r, fb), p) in runs.iter_mut().zip(&mut points) {
+            let mut t = vec![];
+            for _ in 0..a.frames.max(1) {
+                let t0 = Instant::now();
+                r.render(&scene, &camera, fb)?;
+                t.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            p.ms = p.ms.min(median(t));
+        }
+    }
+    for p in &points {
+        eprintln!("  {}: {:.3} ms, {}", p.setting, p.ms, p.err.to_json());
+    }
+    if lp.is_none() {
+        return Ok((points, None));
+    }
+    let png = with_suffix(&lp_prefix, ".png");
+    let depth = with_suffix(&lp_prefix, ".depth.f32");
+    let (Some(ms), Ok(mut fb)) = (lp_ms, Framebuffer::load(&png, Some(&depth))) else {
+        eprintln!("  llvmpipe: no result ({lp_last})");
+        return Ok((points, None));
+    };
+    // Coverage from depth (1.0 is the clear), as alpha like tegula's.
+    if let Some(d) = fb.depth.clone() {
+        for (c, d) in fb.color.iter_mut().zip(d) {
+            c[3] = if d < 1.0 { 255 } else { 0 };
+        }
+    }
+    let err = reference_error(&fb, DepthFormat::D32f, &camera, &reference, &view)?;
+    eprintln!("  llvmpipe: {ms:.3} ms, {}", err.to_json());
+    let lp_point = KnobPoint {
+        setting: "llvmpipe".into(),
+        ms,
+        err,
+    };
+    Ok((points, Some(lp_point)))
+}
+
+/// Writes one chart per error metric (colour, then depth) of one model's points; returns each
+/// metric's Pareto front, a flag per point.
+fn write_charts(
+    a: &ChartArgs,
+    name: &str,
+    points: &[KnobPoint],
+    lp_point: Option<&KnobPoint>,
+) -> tegula::Result<[Vec<bool>; 2]> {
+    type Metric = fn(&ReferenceError) -> f64;
+    let metrics: [(&str, &str, Metric, bool); 2] = [
+        ("colour", "colour RMSE (8-bit levels)", |e| e.rmse, false),
+        (
+            "depth",
+            "mean view-depth error (scene units)",
+            |e| e.depth_error,
+            true,
+        ),
+    ];
+    let mut fronts = [vec![], vec![]];
+    for ((key, label, metric, log_y), front_flags) in metrics.into_iter().zip(&mut fronts) {
+        // Pareto front: no other setting is both at least as fast and at least as close,
+        // and strictly better in one.
+        let pareto: Vec<bool> = points
+            .iter()
+            .map(|p| {
+                let (pe, qe) = (metric(&p.err), |q: &KnobPoint| metric(&q.err));
+                !points
+                    .iter()
+                    .any(|q| q.ms <= p.ms && qe(q) <= pe && (q.ms < p.ms || qe(q) < pe))
+            })
+            .collect();
+        let mut front: Vec<&KnobPoint> = points
+            .iter()
+            .zip(&pareto)
+            .filter(|(_, &f)| f)
+            .map(|(p, _)| p)
+            .collect();
+        front.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+        let floor = |v: f64| if log_y { v.max(1e-9) } else { v };
+        let mut series = vec![
+            chart::Series {
+                name: "settings".into(),
+                color: "#1f77b4",
+                style: chart::Style::Points,
+                points: points
+                    .iter()
+                    .map(|p| (p.ms, floor(metric(&p.err)), p.setting.clone()))
+                    .collect(),
+            },
+            chart::Series {
+                name: "Pareto front".into(),
+                color: "#d62728",
+                style: chart::Style::Line,
+                points: front
+                    .iter()
+                    .map(|p| (p.ms, floor(metric(&p.err)), String::new()))
+                    .collect(),
+            },
+        ];
+        if let Some(p) = lp_point {
+            series.push(chart::Series {
+                name: "llvmpipe".into(),
+                color: "#2ca02c",
+                style: chart::Style::Points,
+                points: vec![(p.ms, floor(metric(&p.err)), "llvmpipe".into())],
+            });
+        }
+        let c = chart::Chart {
+            title: format!(
+                "{name}: time vs {key} error, {0}x{0}-ray reference ({1}x{2})",
+                a.reference, a.width, a.height
+            ),
+            x_label: "median frame time (ms)".into(),
+            y_label: label.into(),
+            log_x: true,
+            log_y,
+            series,
+            vlines: vec![],
+        };
+        let svg = a.out.join(format!(
+            "knobs-{}-{key}.svg",
+            name.replace([' ', '(', ')'], "")
+        ));
+        let png = c.write(&svg).map_err(|e| io_error(&svg, e))?;
+        eprintln!(
+            "tegula chart: wrote {} and {}",
+            svg.display(),
+            png.display()
+        );
+        *front_flags = pareto;
+    }
+    Ok(fronts)
 }
