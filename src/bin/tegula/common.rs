@@ -1,7 +1,8 @@
 //! What the commands share: the render options (`Common`), their parsers, the renderer
 //! options they make, the drawer (rasterizer or ray caster), scene loading and framing, and
-//! small helpers (median, file suffixes).
+//! small helpers (median, file suffixes, progress lines).
 
+use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -255,5 +256,34 @@ pub(crate) fn median(mut v: Vec<f64>) -> f64 {
         v[n / 2]
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Progress lines on stderr, `LABEL: STEP/TOTAL WHAT`, one per step, only when stderr is a
+/// terminal (a log or a pipe gets the results alone).
+pub(crate) struct Progress {
+    label: &'static str,
+    step: usize,
+    total: usize,
+    on: bool,
+}
+
+impl Progress {
+    /// `total` steps under `label`, shown when stderr is a terminal.
+    pub(crate) fn new(label: &'static str, total: usize) -> Progress {
+        Progress {
+            label,
+            step: 0,
+            total,
+            on: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// Counts one step and, when shown, prints its line (`what` is only called then).
+    pub(crate) fn step(&mut self, what: impl FnOnce() -> String) {
+        self.step += 1;
+        if self.on {
+            eprintln!("{}: {}/{} {}", self.label, self.step, self.total, what());
+        }
     }
 }

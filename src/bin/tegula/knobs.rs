@@ -15,7 +15,7 @@ use tegula::{
 };
 
 use crate::chart;
-use crate::common::{load, median, with_suffix};
+use crate::common::{load, median, with_suffix, Progress};
 
 // The command's arguments (`tegula chart --help`).
 #[derive(Args)]
@@ -147,6 +147,18 @@ pub(crate) fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
         "| model | setting | median ms | colour RMSE | PSNR dB | coverage error | depth error (mean / p99, scene units) | Pareto front |\n|---|---|---:|---:|---:|---:|---:|---|\n",
     );
     let mut json = String::new();
+    // Steps: each model's reference, its settings' first frames, and each round's settings
+    // (and llvmpipe).
+    let rounds = a.rounds.max(1);
+    let steps = models
+        .iter()
+        .map(|(_, textured)| {
+            let n = knob_settings(*textured).len();
+            let lp = usize::from(llvmpipe.is_some() && !*textured);
+            1 + n + rounds * (n + lp)
+        })
+        .sum();
+    let mut progress = Progress::new("chart", steps);
     for (path, textured) in &models {
         let name = path
             .file_stem()
@@ -155,7 +167,7 @@ pub(crate) fn knob_chart(a: ChartArgs) -> tegula::Result<()> {
             + if *textured { " (materials)" } else { "" };
         // llvmpipe draws SCENE_SPEC scenes only: its harness knows the spec's shading alone.
         let lp = llvmpipe.as_ref().filter(|_| !*textured);
-        let (points, lp_point) = measure(&a, path, *textured, &name, lp)?;
+        let (points, lp_point) = measure(&a, path, *textured, &name, lp, &mut progress)?;
         let fronts = write_charts(&a, &name, &points, lp_point.as_ref())?;
         // One front per metric: colour, then depth.
         let rows = points
@@ -300,6 +312,7 @@ fn measure(
     textured: bool,
     name: &str,
     lp: Option<&Llvmpipe>,
+    progress: &mut Progress,
 ) -> tegula::Result<(Vec<KnobPoint>, Option<KnobPoint>)> {
     let opts = if textured {
         LoadOptions::default()
@@ -324,6 +337,7 @@ fn measure(
     })?;
     let mut reference = Framebuffer::new(a.width, a.height, false)?;
     let view = refr.reference_into(&scene, &bvh, &camera, reference.target(), a.reference)?;
+    progress.step(|| format!("{name} reference {0}x{0} rays", a.reference));
     // Every setting's renderer and its first frame (the error is measured on it), then
     // `rounds` interleaved rounds of timed frames: the best round's median counts, so all
     // settings are timed in the same window of a noisy machine.
@@ -335,6 +349,7 @@ fn measure(
         let mut fb = Framebuffer::new(a.width, a.height, true)?;
         r.render(&scene, &camera, &mut fb)?;
         let err = reference_error(&fb, o.depth, &camera, &reference, &view)?;
+        progress.step(|| format!("{name} {setting}: colour RMSE {:.3}", err.rmse));
         points.push(KnobPoint {
             setting,
             ms: f64::INFINITY,
@@ -345,9 +360,14 @@ fn measure(
     // llvmpipe runs once per round too.
     let lp_prefix = a.out.join(format!("llvmpipe-{}", name.replace(' ', "_")));
     let (mut lp_ms, mut lp_last) = (None::<f64>, String::new());
-    for _ in 0..a.rounds.max(1) {
+    let rounds = a.rounds.max(1);
+    for round in 1..=rounds {
         if let Some(lp) = lp {
             let (ms, last) = lp.run(path, &lp_prefix)?;
+            progress.step(|| match ms {
+                Some(ms) => format!("{name} round {round}/{rounds}: llvmpipe {ms:.3} ms"),
+                None => format!("{name} round {round}/{rounds}: llvmpipe, no result"),
+            });
             lp_ms = match (lp_ms, ms) {
                 (Some(a), Some(b)) => Some(a.min(b)),
                 (a, b) => a.or(b),
@@ -361,7 +381,9 @@ fn measure(
                 r.render(&scene, &camera, fb)?;
                 t.push(t0.elapsed().as_secs_f64() * 1e3);
             }
-            p.ms = p.ms.min(median(t));
+            let ms = median(t);
+            p.ms = p.ms.min(ms);
+            progress.step(|| format!("{name} round {round}/{rounds}: {} {ms:.3} ms", p.setting));
         }
     }
     for p in &points {

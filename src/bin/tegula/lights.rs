@@ -8,7 +8,7 @@ use clap::Args;
 use tegula::{Encoding, Framebuffer, LoadOptions, Renderer};
 
 use crate::chart;
-use crate::common::{framed, load, median, options, Common, ShadingArg};
+use crate::common::{framed, load, median, options, Common, Progress, ShadingArg};
 
 #[derive(Args)]
 pub(crate) struct LightsArgs {
@@ -57,6 +57,7 @@ pub(crate) fn lights(a: LightsArgs) -> tegula::Result<()> {
     println!("| lights | deferred ms | forward ms | forward / deferred |");
     println!("|---:|---:|---:|---:|");
     let mut rows = vec![];
+    let mut progress = Progress::new("lights", a.counts.len());
     for &n in &a.counts {
         let mut s = base.clone();
         s.lights.points =
@@ -74,6 +75,7 @@ pub(crate) fn lights(a: LightsArgs) -> tegula::Result<()> {
         }
         let (md, mf) = (median(td), median(tf));
         println!("| {n} | {md:.2} | {mf:.2} | {:.2} |", mf / md);
+        progress.step(|| format!("count {n}: deferred {md:.2} ms, forward {mf:.2} ms"));
         rows.push((n as f64, md, mf));
     }
     // Crossover: where forward stops being faster, interpolated in log(count).
