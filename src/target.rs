@@ -113,15 +113,22 @@ impl Framebuffer {
     }
 
     /// Writes the colour as an RGB8 PNG (alpha dropped).
+    ///
+    /// Without the `png` feature this returns [`Error::Image`] and writes nothing.
     pub fn save_png(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
-        let rgb: Vec<u8> = self.color.iter().flat_map(|p| [p[0], p[1], p[2]]).collect();
-        image::save_buffer(path, &rgb, self.width, self.height, image::ColorType::Rgb8).map_err(
-            |e| Error::Image {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            },
-        )
+        #[cfg(not(feature = "png"))]
+        return Err(crate::io::without_png(path));
+        #[cfg(feature = "png")]
+        {
+            let rgb: Vec<u8> = self.color.iter().flat_map(|p| [p[0], p[1], p[2]]).collect();
+            image::save_buffer(path, &rgb, self.width, self.height, image::ColorType::Rgb8).map_err(
+                |e| Error::Image {
+                    path: path.to_path_buf(),
+                    message: e.to_string(),
+                },
+            )
+        }
     }
 
     /// Writes the depth as `width * height` little-endian f32, row 0 = top.
