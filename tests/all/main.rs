@@ -1,10 +1,10 @@
 //! All integration tests in one binary (one link instead of one per file), a module per area.
-//! The allocation-counting tests are the exception: `tests/alloc.rs` installs a counting global
-//! allocator, which would count every other test's allocations too, so they stay a binary of
-//! their own.
+//! `alloc` installs the binary's global allocator, which counts only in child processes of its
+//! own tests (see there).
 
 mod support;
 
+mod alloc;
 mod cli;
 mod determinism;
 mod exactness;

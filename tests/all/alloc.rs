@@ -2,22 +2,34 @@
 //! lists that borrow the caller's target (every tile's colour and depth row slices, and the
 //! tiles).
 //!
-//! Its own test binary, not a module of `tests/all/`: the counting allocator below is global to
-//! the process, and the frames it measures run on the renderer's worker threads, so the count
-//! cannot be told apart from the allocations of other tests running at the same time.
+//! The counting allocator below is the global allocator of the whole test binary, but it counts
+//! only in a child process: each test here runs itself again, alone, in a new process of this
+//! binary, and checks that child's result. In the shared process the count could not be told
+//! apart from the other tests' allocations (the frames measured run on the renderer's worker
+//! threads, so a per-thread count would miss them); there, and so for every other test, the
+//! allocator is the system allocator (Rust's default) behind one relaxed load.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-/// Counts allocations, then hands them to the system allocator.
+use tegula::{Framebuffer, RenderOptions, Renderer, Shading};
+
+use crate::support;
+
+/// Counts allocations while [`COUNTING`] is set, then hands them to the system allocator.
 struct Counting;
 
+/// Set in the child process only (see [`alone`]).
+static COUNTING: AtomicBool = AtomicBool::new(false);
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
 // SAFETY: every call is forwarded unchanged to `System`, which upholds `GlobalAlloc`'s contract.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
         // SAFETY: forwarded with the caller's layout.
         unsafe { System.alloc(l) }
     }
@@ -30,17 +42,50 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-// The shared helpers of the main test binary (tests/all/).
-#[path = "all/support/mod.rs"]
-mod support;
-use tegula::{Framebuffer, RenderOptions, Renderer, Shading};
+/// Marks the child process of [`alone`].
+const CHILD: &str = "TEGULA_ALLOC_TEST_CHILD";
 
-/// The allocation counter is global: tests that read it run one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// In the test process: runs this module's test `name` alone (`--exact`, one test thread) in a
+/// new process of this test binary, fails if it fails there, and returns false. In that child:
+/// starts the count and returns true, so the test measures. No other test runs in the child, so
+/// every allocation counted is the measured test's.
+fn alone(name: &str) -> bool {
+    if std::env::var_os(CHILD).is_some() {
+        COUNTING.store(true, Ordering::Relaxed);
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        drop(std::hint::black_box(Box::new(0u64)));
+        assert!(
+            ALLOCATIONS.load(Ordering::Relaxed) > before,
+            "the counting allocator is not the global one"
+        );
+        return true;
+    }
+    // The test's path inside the binary: this module's path without the crate name.
+    let test = format!("{}::{name}", module_path!().split_once("::").unwrap().1);
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([test.as_str(), "--exact", "--test-threads=1"])
+        .env(CHILD, "1")
+        .output()
+        .unwrap();
+    let log = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{test}, run alone:\n{log}");
+    // A filter that matched nothing would pass too.
+    assert!(
+        log.contains(" 1 passed;"),
+        "{test} did not run alone:\n{log}"
+    );
+    false
+}
 
 #[test]
 fn warm_frames_allocate_only_the_target_lists() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    if !alone("warm_frames_allocate_only_the_target_lists") {
+        return;
+    }
     let scenes = [
         support::load_spec(&support::find_model("spot/cow.obj").unwrap()),
         tegula::demo::demo_scene().0,
@@ -83,7 +128,9 @@ fn warm_frames_allocate_only_the_target_lists() {
 
 #[test]
 fn alternating_sparse_middling_and_dense_scenes_allocate_no_tile_buffers() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    if !alone("alternating_sparse_middling_and_dense_scenes_allocate_no_tile_buffers") {
+        return;
+    }
     // At this size the automatic tile size picks 32 for the sparse cube, 48 for the 400
     // triangles of transparency_d_tr and 64 for the dense teapot; a renderer that alternates
     // between them keeps a worker for each.
