@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Generates src/bin/tegula/chart_font.rs: DejaVu Sans at 12 px as 8-bit coverage bitmaps (ASCII 32..126 and
-a few symbols the charts use), for the PNG charts of src/bin/tegula/chart.rs. Needs Pillow and the DejaVu
-fonts (Bitstream Vera licence); run once, the output is committed.
+"""Generates src/bin/tegula/chart_font.rs: DejaVu Sans at 12 px as 8-bit coverage bitmaps (ASCII
+32..126 and a few symbols the charts use), for the PNG charts of src/bin/tegula/chart.rs. Needs
+Pillow and the DejaVu fonts (Bitstream Vera licence); run once, the output is committed.
 
 usage: docs/make_chart_font.py [/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf]
 """
