@@ -1,4 +1,4 @@
-//! The stability sweeps (see `tests/support/sweeps.rs`): tegula's error stays at its floor
+//! The stability sweeps (see `tests/all/support/sweeps.rs`): tegula's error stays at its floor
 //! across each range, where the naive float rasterizer's grows. `benches/sweeps.rs` charts the
 //! same functions for the README.
 

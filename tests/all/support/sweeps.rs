@@ -1,6 +1,6 @@
 //! The stability sweeps: a parameter swept across the range where rasterizers are known to
 //! fail, the error of tegula and of the naive float rasterizer (`naive.rs`) measured at each
-//! step. Shared by `tests/sweeps.rs` (tegula stays at its floor) and `benches/sweeps.rs` (the
+//! step. Shared by `tests/all/sweeps.rs` (tegula stays at its floor) and `benches/sweeps.rs` (the
 //! charts in the README).
 #![allow(dead_code)]
 

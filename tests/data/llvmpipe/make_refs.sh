@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates the llvmpipe reference images of the SCENE_SPEC scene used by tests/llvmpipe.rs.
+# Regenerates the llvmpipe reference images of the SCENE_SPEC scene used by tests/all/llvmpipe.rs.
 # Needs the llvmpipe peer harness built (../shared/peers/llvmpipe/build.sh) and the shared models.
 #   tests/data/llvmpipe/make_refs.sh [MODELS_DIR]
 set -euo pipefail
