@@ -4,7 +4,7 @@ SCENE_SPEC scene (../shared/peers/SCENE_SPEC.md), every model of ../shared/model
 meshes, interleaved, with peak RSS.
 
 usage: benches/peers.py [--threads T] [--one-core] [--frames N] [--rounds R] [--size WxH]
-                        [--only NAME[,NAME...]] [--markdown FILE] [MODEL.obj ...]
+                        [--only NAME[,NAME...]] [--json FILE] [--host TEXT] [MODEL.obj ...]
 
 * Builds what is missing: tegula (cargo build --release), the llvmpipe harness
   (../shared/peers/llvmpipe/build.sh), the Rust peers (cargo build in ../shared/peers/rust) and the
@@ -15,8 +15,13 @@ usage: benches/peers.py [--threads T] [--one-core] [--frames N] [--rounds R] [--
   single-threaded. --one-core pins everything to CPU 0 and uses one thread (llvmpipe:
   LP_NUM_THREADS=0, everything on the calling thread, and 1; the faster counts).
 * Peak RSS comes from /usr/bin/time (maximum resident set size of the whole process).
+* --json FILE writes the run as one JSON object (the format benches/perf_tables.py reads, which
+  turns runs into the Markdown tables of docs/performance.md and the README); without it the
+  object is printed on stdout. Per-scene lines go to stderr as the run goes.
 """
 import argparse
+import datetime
+import platform
 import json
 import os
 import re
@@ -84,7 +89,8 @@ def main():
     ap.add_argument("--size", default="1920x1080")
     ap.add_argument("--only", default="")
     ap.add_argument("--no-euc", action="store_true")
-    ap.add_argument("--markdown")
+    ap.add_argument("--json", help="write the run's JSON object here (default: stdout)")
+    ap.add_argument("--host", default="", help="the host, as the tables should name it")
     ap.add_argument("models", nargs="*")
     a = ap.parse_args()
     w, h = a.size.split("x")
@@ -128,21 +134,40 @@ def main():
         print(f"{name}: tris={tris} tegula={f(best['tegula'])} llvmpipe={f(best['llvmpipe'])} euc={f(best['euc'])} "
               f"ratio={ratio:.3f} rss(MiB) tegula={rss.get('tegula', 0):.0f} llvmpipe={rss.get('llvmpipe', 0):.0f} euc={rss.get('euc', 0):.0f}",
               file=sys.stderr, flush=True)
-    mode = "one core (taskset -c 0), 1 thread" if a.one_core else f"{threads} threads (euc: 1)"
-    out = [f"SCENE_SPEC scene, {w}x{h}, {mode}; best of {a.rounds} interleaved rounds, median of {a.frames} frames each.", "",
-           "| scene | tris | tegula ms | llvmpipe ms | euc ms | tegula / faster peer | tegula Mtris/s | peak RSS MiB (tegula / llvmpipe / euc) |",
-           "|---|---:|---:|---:|---:|---:|---:|---|"]
-    for name, tris, best, ratio, rss in rows:
-        f = lambda v: f"{v:.2f}" if v else "—"
-        mt = tris / best["tegula"] / 1e3 if best["tegula"] else float("nan")
-        out.append(f"| {name} | {tris:,} | {f(best['tegula'])} | {f(best['llvmpipe'])} | {f(best['euc'])} | {ratio:.2f} | {mt:.1f} | "
-                   f"{rss.get('tegula', 0):.0f} / {rss.get('llvmpipe', 0):.0f} / {rss.get('euc', 0):.0f} |")
-    text = "\n".join(out) + "\n"
-    print(text)
-    if a.markdown:
-        with open(a.markdown, "w") as fh:
+    run_json = {
+        "date": datetime.date.today().isoformat(),
+        "host": a.host or host_description(),
+        "command": " ".join(["python3", "benches/peers.py"] + sys.argv[1:]),
+        "size": a.size,
+        "threads": threads,
+        "one_core": a.one_core,
+        "rounds": a.rounds,
+        "frames": a.frames,
+        "scenes": [
+            {"name": name, "tris": tris, "ms": best, "rss_mib": {k: round(v, 1) for k, v in rss.items()}}
+            for name, tris, best, ratio, rss in rows
+        ],
+    }
+    text = json.dumps(run_json, indent=1) + "\n"
+    if a.json:
+        with open(a.json, "w") as fh:
             fh.write(text)
+    else:
+        sys.stdout.write(text)
 
+
+def host_description():
+    """CPU model and count, from /proc/cpuinfo where there is one."""
+    model, n = platform.processor() or platform.machine(), os.cpu_count()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{n} CPUs, {model}"
 
 if __name__ == "__main__":
     main()

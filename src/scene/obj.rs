@@ -65,6 +65,19 @@ pub struct Loaded {
 }
 
 /// Loads an OBJ file (and, with [`LoadOptions::materials`], its MTL files and textures).
+///
+/// What the loader works around (a missing MTL or texture file, an unreadable texture, faces
+/// with bad indices) is listed in [`Loaded::warnings`], and the scene is drawn without it: a
+/// material whose texture cannot be read keeps its colours. A crate built without the `png`
+/// feature reads no texture file, so every texture becomes such a warning.
+///
+/// ```no_run
+/// let loaded = tegula::load_obj("model.obj", &tegula::LoadOptions::default())?;
+/// for w in &loaded.warnings {
+///     eprintln!("model.obj: {w}");
+/// }
+/// # Ok::<(), tegula::Error>(())
+/// ```
 pub fn load_obj(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<Loaded> {
     let path = path.as_ref();
     let bytes = read_regular_file(path, limits::MAX_OBJ_BYTES).map_err(|e| Error::Io {
