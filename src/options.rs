@@ -9,7 +9,24 @@ use crate::limits;
 use crate::scene::texture::Encoding;
 use crate::scene::Scene;
 
-/// How to render.
+/// How to render. Every field has a default ([`RenderOptions::default`]); set the ones you need.
+///
+/// ```
+/// use tegula::{DepthFormat, Encoding, Filter, RenderOptions, Renderer, Shading};
+///
+/// let opts = RenderOptions {
+///     threads: 4,
+///     samples: 4,                    // 4x MSAA
+///     depth: DepthFormat::D32fRev,   // reversed-Z float depth
+///     filter: Filter::Mip,           // trilinear textures
+///     shading: Shading::Deferred,
+///     encoding: Encoding::Srgb,
+///     ..RenderOptions::default()
+/// };
+/// let renderer = Renderer::new(opts)?; // validates the options
+/// assert_eq!(renderer.options().samples, 4);
+/// # Ok::<(), tegula::Error>(())
+/// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderOptions {
     /// Threads that work on a frame; 0 = one per CPU. A frame runs on the thread that calls

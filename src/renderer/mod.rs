@@ -158,7 +158,29 @@ impl Renderer {
         self.render_into(scene, camera, fb.target())
     }
 
-    /// Renders into caller-owned buffers.
+    /// Renders into caller-owned buffers: RGBA8 colour, row 0 at the top, and optional window
+    /// depth, each `width * height` long ([`Target::new`] checks).
+    ///
+    /// ```
+    /// use tegula::glam::Vec3;
+    /// use tegula::{Camera, RenderOptions, Renderer, Scene, Target};
+    ///
+    /// let scene = Scene::from_triangles(
+    ///     vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+    ///     vec![[0, 1, 2]],
+    /// )?;
+    /// let camera = Camera::frame(&scene.bounds.unwrap(), None, None)?;
+    /// let (w, h) = (64, 48);
+    /// let mut color = vec![[0u8; 4]; w * h];
+    /// let mut depth = vec![0.0f32; w * h];
+    /// let mut renderer = Renderer::new(RenderOptions::default())?;
+    /// let target = Target::new(w as u32, h as u32, &mut color, Some(&mut depth))?;
+    /// renderer.render_into(&scene, &camera, target)?;
+    /// // The centre is covered (nearer than the far plane), the corner is background.
+    /// assert!(depth[h / 2 * w + w / 2] < 1.0);
+    /// assert_eq!((color[0], depth[0]), ([0, 0, 0, 255], 1.0));
+    /// # Ok::<(), tegula::Error>(())
+    /// ```
     pub fn render_into(
         &mut self,
         scene: &Scene,

@@ -358,6 +358,33 @@ pub fn face_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
 /// turns them into a [`Scene`], deciding the normal layout the way `SCENE_SPEC.md` does: a
 /// triangle whose three vertices all have a normal is smooth; any other gets its flat face normal.
 /// If no triangle is smooth, normals are stored per triangle (no per-vertex channel at all).
+///
+/// ```
+/// use tegula::glam::{Vec2, Vec3};
+/// use tegula::{Lights, Material, PointLight, SceneBuilder};
+///
+/// // A red unit quad facing +z, lit by the SCENE_SPEC light and one point light.
+/// let mut b = SceneBuilder::new();
+/// let red = b.material(Material::diffuse("red", Vec3::new(0.8, 0.1, 0.1)));
+/// let n = Some(Vec3::Z);
+/// let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+/// let v: Vec<u32> = corners
+///     .iter()
+///     .map(|&(x, y)| b.vertex(Vec3::new(x, y, 0.0), n, Some(Vec2::new(x, y) * 0.5 + 0.5)))
+///     .collect();
+/// b.triangle([v[0], v[1], v[2]], red);
+/// b.triangle([v[0], v[2], v[3]], red);
+/// let mut lights = Lights::scene_spec();
+/// lights.points.push(PointLight {
+///     position: Vec3::new(0.0, 0.0, 1.0),
+///     color: Vec3::ONE,
+///     intensity: 1.0,
+///     radius: 3.0,
+/// });
+/// let scene = b.build(lights)?;
+/// assert_eq!(scene.triangle_count(), 2);
+/// # Ok::<(), tegula::Error>(())
+/// ```
 #[derive(Clone, Debug, Default)]
 pub struct SceneBuilder {
     positions: Vec<Vec3>,

@@ -340,7 +340,7 @@ pub enum Simd {
 /// of [`has_avx512`]). Everything the kernel inlines is then compiled with those features,
 /// which is the point: an intrinsic called out of line would run as baseline code.
 ///
-/// ```ignore
+/// ```text
 /// simd::dispatch! {
 ///     /// Doc of the entry point.
 ///     pub(crate) fn run_tile(wk: &mut TileWorker, tt: TileTarget<'_>, c: &TileCtx<'_>)
