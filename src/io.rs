@@ -63,26 +63,10 @@ pub(crate) fn without_png(path: &Path) -> Error {
     }
 }
 
-/// Reads an image file (bounded, regular files only).
-#[cfg(feature = "png")]
-fn decode(path: &Path) -> Result<image::DynamicImage> {
-    let bytes =
-        read_regular_file(path, crate::limits::MAX_IMAGE_FILE_BYTES).map_err(|e| Error::Io {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
-    image::load_from_memory(&bytes).map_err(|e| Error::Image {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
-}
-
-/// An image file as `(width, height, RGBA8 pixels)`.
+/// An image file as `(width, height, RGBA8 pixels)`, of any size [`validate_size`] allows.
 #[cfg(feature = "png")]
 fn decode_rgba8(path: &Path) -> Result<(u32, u32, Vec<[u8; 4]>)> {
-    let img = decode(path)?.to_rgba8();
-    let (w, h) = img.dimensions();
-    Ok((w, h, img.pixels().map(|p| p.0).collect()))
+    codec::decode(path, crate::limits::MAX_TARGET_DIM)
 }
 
 #[cfg(not(feature = "png"))]
@@ -98,12 +82,7 @@ pub fn save_mask(path: impl AsRef<Path>, width: u32, height: u32, mask: &[bool])
     #[cfg(feature = "png")]
     {
         let g: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
-        image::save_buffer(path, &g, width, height, image::ColorType::L8).map_err(|e| {
-            Error::Image {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            }
-        })
+        codec::encode(path, width, height, png::ColorType::Grayscale, &g)
     }
     #[cfg(not(feature = "png"))]
     {
@@ -119,9 +98,8 @@ pub fn load_mask(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<bool>)> {
     let path = path.as_ref();
     #[cfg(feature = "png")]
     {
-        let img = decode(path)?.to_luma8();
-        let (w, h) = img.dimensions();
-        Ok((w, h, img.pixels().map(|p| p.0[0] > 127).collect()))
+        let (w, h, px) = codec::decode(path, crate::limits::MAX_TARGET_DIM)?;
+        Ok((w, h, px.iter().map(|&p| codec::luma(p) > 127).collect()))
     }
     #[cfg(not(feature = "png"))]
     Err(without_png(path))
@@ -163,35 +141,174 @@ pub fn read_regular_file(path: &Path, max: u64) -> std::io::Result<Vec<u8>> {
 pub fn load_texture(path: &Path) -> Result<Texture> {
     #[cfg(feature = "png")]
     {
-        use crate::limits;
-        let img_err = |m: String| Error::Image {
-            path: path.to_path_buf(),
-            message: m,
-        };
-        let bytes =
-            read_regular_file(path, limits::MAX_IMAGE_FILE_BYTES).map_err(|e| Error::Io {
-                path: path.to_path_buf(),
-                source: e,
-            })?;
-        let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-            .with_guessed_format()
-            .map_err(|e| Error::Io {
-                path: path.to_path_buf(),
-                source: e,
-            })?;
-        let mut lim = image::Limits::default();
-        lim.max_image_width = Some(limits::MAX_TEXTURE_DIM);
-        lim.max_image_height = Some(limits::MAX_TEXTURE_DIM);
-        lim.max_alloc = Some(1 << 30);
-        reader.limits(lim);
-        let img = reader
-            .decode()
-            .map_err(|e| img_err(e.to_string()))?
-            .to_rgba8();
-        let (w, h) = img.dimensions();
-        let texels: Vec<[u8; 4]> = img.pixels().map(|p| p.0).collect();
+        let (w, h, texels) = codec::decode(path, crate::limits::MAX_TEXTURE_DIM)?;
         Texture::new(w, h, texels, &path.display().to_string())
     }
     #[cfg(not(feature = "png"))]
     Err(without_png(path))
 }
+
+/// The PNG and JPEG codecs (the `png` and `zune-jpeg` crates), decoding to RGBA8 as the `image`
+/// crate's `to_rgba8` does: palettes and bit depths below 8 expanded, 16-bit channels rounded
+/// to `(v + 128) / 257`, grey replicated into red, green and blue, alpha 255 where the file has
+/// none.
+#[cfg(feature = "png")]
+mod codec {
+    use std::path::Path;
+
+    use crate::error::{Error, Result};
+    use crate::io::read_regular_file;
+
+    /// The most a decoder may allocate, whatever the file claims.
+    const MAX_ALLOC: usize = 1 << 30;
+
+    fn image_error(path: &Path, message: impl ToString) -> Error {
+        Error::Image {
+            path: path.to_path_buf(),
+            message: message.to_string(),
+        }
+    }
+
+    /// Reads a PNG or JPEG file (told apart by its first bytes) of at most `max_dim` pixels a
+    /// side as `(width, height, RGBA8 pixels)`.
+    pub(super) fn decode(path: &Path, max_dim: u32) -> Result<(u32, u32, Vec<[u8; 4]>)> {
+        let bytes = read_regular_file(path, crate::limits::MAX_IMAGE_FILE_BYTES).map_err(|e| {
+            Error::Io {
+                path: path.to_path_buf(),
+                source: e,
+            }
+        })?;
+        let (w, h, px) = if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+            decode_png(&bytes, max_dim).map_err(|m| image_error(path, m))?
+        } else if bytes.starts_with(&[0xff, 0xd8, 0xff]) {
+            decode_jpeg(&bytes, max_dim).map_err(|m| image_error(path, m))?
+        } else {
+            return Err(image_error(path, "not a PNG or JPEG file"));
+        };
+        Ok((w, h, px))
+    }
+
+    fn too_large(w: u32, h: u32, max_dim: u32) -> Option<String> {
+        (w > max_dim || h > max_dim).then(|| format!("{w}x{h} exceeds {max_dim} pixels a side"))
+    }
+
+    fn decode_png(
+        bytes: &[u8],
+        max_dim: u32,
+    ) -> std::result::Result<(u32, u32, Vec<[u8; 4]>), String> {
+        use png::{BitDepth, ColorType};
+        let limits = png::Limits { bytes: MAX_ALLOC };
+        let mut dec = png::Decoder::new_with_limits(std::io::Cursor::new(bytes), limits);
+        dec.set_transformations(png::Transformations::EXPAND);
+        let mut reader = dec.read_info().map_err(|e| e.to_string())?;
+        let (w, h) = (reader.info().width, reader.info().height);
+        if let Some(m) = too_large(w, h, max_dim) {
+            return Err(m);
+        }
+        let size = reader
+            .output_buffer_size()
+            .ok_or_else(|| format!("{w}x{h} is too large to decode"))?;
+        let mut buf = vec![0; size];
+        let info = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
+        buf.truncate(info.buffer_size());
+        let channels = match info.color_type {
+            ColorType::Grayscale => 1,
+            ColorType::GrayscaleAlpha => 2,
+            ColorType::Rgb => 3,
+            ColorType::Rgba => 4,
+            // EXPAND turns palettes into RGB or RGBA.
+            ColorType::Indexed => return Err("a palette the decoder did not expand".into()),
+        };
+        let samples: Vec<u8> = match info.bit_depth {
+            BitDepth::Eight => buf,
+            // Big-endian 16-bit samples to 8 bits, rounded: round(v * 255 / 65535).
+            BitDepth::Sixteen => buf
+                .chunks_exact(2)
+                .map(|c| ((u32::from(u16::from_be_bytes([c[0], c[1]])) + 128) / 257) as u8)
+                .collect(),
+            d => return Err(format!("{d:?}-bit samples the decoder did not expand")),
+        };
+        Ok((w, h, to_rgba(&samples, channels)))
+    }
+
+    fn decode_jpeg(
+        bytes: &[u8],
+        max_dim: u32,
+    ) -> std::result::Result<(u32, u32, Vec<[u8; 4]>), String> {
+        use zune_core::bytestream::ZCursor;
+        use zune_core::colorspace::ColorSpace;
+        use zune_core::options::DecoderOptions;
+        let options = DecoderOptions::default()
+            .set_strict_mode(false)
+            .set_max_width(max_dim as usize)
+            .set_max_height(max_dim as usize);
+        let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+        dec.decode_headers().map_err(|e| e.to_string())?;
+        let (w, h) = dec.dimensions().ok_or("no dimensions in the headers")?;
+        let (w, h) = (w as u32, h as u32);
+        if let Some(m) = too_large(w, h, max_dim) {
+            return Err(m);
+        }
+        // Grey stays grey (and is replicated below), everything else becomes RGB.
+        let (out, channels) = match dec.input_colorspace() {
+            Some(ColorSpace::Luma) => (ColorSpace::Luma, 1),
+            Some(ColorSpace::LumaA) => (ColorSpace::LumaA, 2),
+            Some(ColorSpace::RGBA) => (ColorSpace::RGBA, 4),
+            _ => (ColorSpace::RGB, 3),
+        };
+        dec.set_options(options.jpeg_set_out_colorspace(out));
+        let samples = dec.decode().map_err(|e| e.to_string())?;
+        if samples.len() != (w * h) as usize * channels {
+            return Err(format!("{} bytes decoded for {w}x{h}", samples.len()));
+        }
+        Ok((w, h, to_rgba(&samples, channels)))
+    }
+
+    /// Pixels of `channels` 8-bit samples (grey, grey + alpha, RGB or RGBA) as RGBA8.
+    fn to_rgba(samples: &[u8], channels: usize) -> Vec<[u8; 4]> {
+        samples
+            .chunks_exact(channels)
+            .map(|s| match *s {
+                [g] => [g, g, g, 255],
+                [g, a] => [g, g, g, a],
+                [r, g, b] => [r, g, b, 255],
+                [r, g, b, a] => [r, g, b, a],
+                _ => unreachable!("1 to 4 channels"),
+            })
+            .collect()
+    }
+
+    /// Rec. 709 luma of a pixel's colour, rounded: `0.2126 r + 0.7152 g + 0.0722 b` (exact for
+    /// grey, where it is the grey level).
+    pub(super) fn luma(p: [u8; 4]) -> u8 {
+        let y = 2126 * u32::from(p[0]) + 7152 * u32::from(p[1]) + 722 * u32::from(p[2]);
+        ((y + 5000) / 10000) as u8
+    }
+
+    /// Writes 8-bit samples of `color` as a PNG: fast deflate and adaptive filtering per row.
+    pub(crate) fn encode(
+        path: &Path,
+        width: u32,
+        height: u32,
+        color: png::ColorType,
+        samples: &[u8],
+    ) -> Result<()> {
+        let io = |e: std::io::Error| Error::Io {
+            path: path.to_path_buf(),
+            source: e,
+        };
+        let file = std::fs::File::create(path).map_err(io)?;
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+        enc.set_color(color);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        enc.set_filter(png::Filter::Adaptive);
+        let mut w = enc.write_header().map_err(|e| image_error(path, e))?;
+        w.write_image_data(samples)
+            .map_err(|e| image_error(path, e))?;
+        w.finish().map_err(|e| image_error(path, e))
+    }
+}
+
+#[cfg(feature = "png")]
+pub(crate) use codec::encode as encode_png;

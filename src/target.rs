@@ -122,12 +122,7 @@ impl Framebuffer {
         #[cfg(feature = "png")]
         {
             let rgb: Vec<u8> = self.color.iter().flat_map(|p| [p[0], p[1], p[2]]).collect();
-            image::save_buffer(path, &rgb, self.width, self.height, image::ColorType::Rgb8).map_err(
-                |e| Error::Image {
-                    path: path.to_path_buf(),
-                    message: e.to_string(),
-                },
-            )
+            crate::io::encode_png(path, self.width, self.height, png::ColorType::Rgb, &rgb)
         }
     }
 

@@ -4,6 +4,12 @@
 
 mod support;
 
+// The binary's chart module, whose unit test runs here: the binary itself has no test target
+// (`test = false`), which saves the test build one link of the whole library.
+#[path = "../../src/bin/tegula/chart.rs"]
+#[allow(dead_code)]
+mod chart;
+
 mod alloc;
 mod cli;
 mod determinism;

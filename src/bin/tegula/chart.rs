@@ -504,9 +504,18 @@ impl Chart {
     pub fn write(&self, svg: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
         std::fs::write(svg, self.to_svg())?;
         let png = svg.with_extension("png");
-        let (w, h, px) = self.to_rgb();
-        image::save_buffer(&png, &px, w, h, image::ExtendedColorType::Rgb8)
-            .map_err(std::io::Error::other)?;
+        let (width, height, px) = self.to_rgb();
+        let color = px
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2], 255])
+            .collect();
+        let fb = tegula::Framebuffer {
+            width,
+            height,
+            color,
+            depth: None,
+        };
+        fb.save_png(&png).map_err(std::io::Error::other)?;
         Ok(png)
     }
 }

@@ -66,11 +66,8 @@ pub fn render_with(s: &Scene, cam: &Camera, w: u32, h: u32, o: RenderOptions) ->
 
 /// Reads an RGB(A) PNG into RGBA pixels.
 pub fn read_png(path: &std::path::Path) -> (u32, u32, Vec<[u8; 4]>) {
-    let img = image::open(path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-        .to_rgba8();
-    let (w, h) = img.dimensions();
-    (w, h, img.pixels().map(|p| p.0).collect())
+    let fb = Framebuffer::load(path, None).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    (fb.width, fb.height, fb.color)
 }
 
 /// Two unlit materials, red and green (emissive only): which surface a pixel shows is its
