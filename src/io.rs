@@ -312,3 +312,100 @@ mod codec {
 
 #[cfg(feature = "png")]
 pub(crate) use codec::encode as encode_png;
+
+#[cfg(all(test, feature = "png"))]
+mod tests {
+    use super::*;
+
+    /// A PNG of `color` at `depth` in a temporary file, written by the `png` crate directly.
+    fn png_file(
+        name: &str,
+        (w, h): (u32, u32),
+        color: png::ColorType,
+        depth: png::BitDepth,
+        palette: Option<(&[u8], &[u8])>,
+        data: &[u8],
+    ) -> std::path::PathBuf {
+        let path =
+            std::env::temp_dir().join(format!("tegula-io-{}-{name}.png", std::process::id()));
+        let mut enc = png::Encoder::new(std::fs::File::create(&path).unwrap(), w, h);
+        enc.set_color(color);
+        enc.set_depth(depth);
+        if let Some((plte, trns)) = palette {
+            enc.set_palette(plte.to_vec());
+            enc.set_trns(trns.to_vec());
+        }
+        enc.write_header().unwrap().write_image_data(data).unwrap();
+        path
+    }
+
+    #[test]
+    fn sixteen_bit_grey_is_rounded_and_replicated() {
+        // Big-endian 16-bit grey + alpha, the greys on both sides of the first rounding step.
+        let v: [u16; 4] = [0, 128, 129, 65535];
+        let data: Vec<u8> = v
+            .iter()
+            .flat_map(|&g| [g.to_be_bytes(), 0x8000u16.to_be_bytes()])
+            .flatten()
+            .collect();
+        let p = png_file(
+            "grey16",
+            (4, 1),
+            png::ColorType::GrayscaleAlpha,
+            png::BitDepth::Sixteen,
+            None,
+            &data,
+        );
+        let t = load_texture(&p).unwrap();
+        std::fs::remove_file(&p).ok();
+        // round(v * 255 / 65535) = (v + 128) / 257: 0, 0, 1, 255; alpha 0x8000 -> 128.
+        let want = [0u8, 0, 1, 255].map(|g| [g, g, g, 128]);
+        assert_eq!(t.texels, want);
+    }
+
+    #[test]
+    fn palettes_and_low_bit_depths_are_expanded_with_their_transparency() {
+        // Two palette entries, the second half transparent; 2-bit indices 0, 1, 1, 0.
+        let plte = [10, 20, 30, 200, 100, 50];
+        let trns = [255, 128];
+        let p = png_file(
+            "palette",
+            (4, 1),
+            png::ColorType::Indexed,
+            png::BitDepth::Two,
+            Some((&plte, &trns)),
+            &[0b00_01_01_00],
+        );
+        let t = load_texture(&p).unwrap();
+        std::fs::remove_file(&p).ok();
+        let (a, b) = ([10, 20, 30, 255], [200, 100, 50, 128]);
+        assert_eq!(t.texels, [a, b, b, a]);
+    }
+
+    #[test]
+    fn saved_framebuffers_and_masks_read_back_as_written() {
+        let dir = std::env::temp_dir();
+        let mut fb = Framebuffer::new(3, 2, false).unwrap();
+        for (i, p) in fb.color.iter_mut().enumerate() {
+            *p = [i as u8 * 40, 255 - i as u8, 7, 255];
+        }
+        let path = dir.join(format!("tegula-io-{}-fb.png", std::process::id()));
+        fb.save_png(&path).unwrap();
+        let back = Framebuffer::load(&path, None).unwrap();
+        assert_eq!((back.width, back.height, &back.color), (3, 2, &fb.color));
+        let mask = [true, false, false, true, true, false];
+        save_mask(&path, 3, 2, &mask).unwrap();
+        assert_eq!(load_mask(&path).unwrap(), (3, 2, mask.to_vec()));
+        std::fs::remove_file(&path).ok();
+    }
+
+    #[test]
+    fn files_that_are_neither_png_nor_jpeg_are_refused() {
+        let path = std::env::temp_dir().join(format!("tegula-io-{}-gif.png", std::process::id()));
+        std::fs::write(&path, b"GIF89a....").unwrap();
+        let e = load_texture(&path).unwrap_err();
+        std::fs::remove_file(&path).ok();
+        assert!(matches!(e, Error::Image { .. }), "{e}");
+        assert!(e.to_string().contains("not a PNG or JPEG"), "{e}");
+    }
+}

@@ -123,6 +123,10 @@ impl Renderer {
             .thread_name(|i| format!("tegula-{i}"))
             .build()
             .map_err(|e| Error::Internal(format!("thread pool: {e}")))?;
+        // Every pool thread has started (and made its own allocations: its stack, its work
+        // queue) before the renderer is handed out, so the first frames neither wait for a
+        // thread to start nor see it allocate, however late a loaded machine schedules it.
+        pool.broadcast(|_| ());
         let threads = pool.current_num_threads();
         let workers = Workers::new(threads);
         Ok(Renderer {

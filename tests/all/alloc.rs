@@ -90,6 +90,10 @@ fn warm_frames_allocate_only_the_target_lists() {
         support::load_spec(&support::find_model("spot/cow.obj").unwrap()),
         tegula::demo::demo_scene().0,
     ];
+    // Every renderer is kept to the end: a dropped renderer's pool threads exit in their own
+    // time, and a thread's exit allocates (its thread-locals' teardown), which a loaded machine
+    // delays into a later renderer's counted frames.
+    let mut renderers = Vec::new();
     for scene in &scenes {
         let cam = support::spec_camera(scene);
         for (threads, shading, samples) in [
@@ -122,6 +126,7 @@ fn warm_frames_allocate_only_the_target_lists() {
                 per_frame <= allowed,
                 "{threads} threads, {shading:?}, {samples} samples: {per_frame} allocations per frame"
             );
+            renderers.push(r);
         }
     }
 }
