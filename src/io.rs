@@ -13,6 +13,20 @@ use crate::scene::texture::Texture;
 use crate::target::{validate_size, Framebuffer};
 
 impl Framebuffer {
+    /// Writes the colour as an RGB8 PNG (alpha dropped).
+    ///
+    /// Without the `png` feature this returns [`Error::Image`] and writes nothing.
+    pub fn save_png(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        #[cfg(not(feature = "png"))]
+        return Err(without_png(path));
+        #[cfg(feature = "png")]
+        {
+            let rgb: Vec<u8> = self.color.iter().flat_map(|p| [p[0], p[1], p[2]]).collect();
+            codec::encode(path, self.width, self.height, png::ColorType::Rgb, &rgb)
+        }
+    }
+
     /// Reads a render back: colour from a PNG, depth (optional) from raw little-endian f32.
     ///
     /// Without the `png` feature this returns [`Error::Image`] (the crate has no PNG decoder).
@@ -309,9 +323,6 @@ mod codec {
         w.finish().map_err(|e| image_error(path, e))
     }
 }
-
-#[cfg(feature = "png")]
-pub(crate) use codec::encode as encode_png;
 
 #[cfg(all(test, feature = "png"))]
 mod tests {

@@ -112,20 +112,6 @@ impl Framebuffer {
         self.color[(y * self.width + x) as usize]
     }
 
-    /// Writes the colour as an RGB8 PNG (alpha dropped).
-    ///
-    /// Without the `png` feature this returns [`Error::Image`] and writes nothing.
-    pub fn save_png(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        #[cfg(not(feature = "png"))]
-        return Err(crate::io::without_png(path));
-        #[cfg(feature = "png")]
-        {
-            let rgb: Vec<u8> = self.color.iter().flat_map(|p| [p[0], p[1], p[2]]).collect();
-            crate::io::encode_png(path, self.width, self.height, png::ColorType::Rgb, &rgb)
-        }
-    }
-
     /// Writes the depth as `width * height` little-endian f32, row 0 = top.
     pub fn save_depth(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
