@@ -137,7 +137,7 @@ def main():
     run_json = {
         "date": datetime.date.today().isoformat(),
         "host": a.host or host_description(),
-        "command": " ".join(["python3", "benches/peers.py"] + sys.argv[1:]),
+        "command": " ".join(["python3", "benches/peers.py"] + measuring_args(sys.argv[1:])),
         "size": a.size,
         "threads": threads,
         "one_core": a.one_core,
@@ -154,6 +154,20 @@ def main():
             fh.write(text)
     else:
         sys.stdout.write(text)
+
+
+def measuring_args(argv):
+    """The arguments that decide what is measured: argv without --json and --host (where the
+    run is written and how the host is named)."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in ("--json", "--host"):
+            skip = True
+        elif not arg.startswith(("--json=", "--host=")):
+            out.append(arg)
+    return out
 
 
 def host_description():

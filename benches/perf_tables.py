@@ -89,6 +89,19 @@ def caption(run, host, date):
     return " ".join(lines)
 
 
+def summary(run):
+    """One line over the run: on how many scenes tegula is ahead of both peers, and its
+    largest and median ratio to the faster peer."""
+    rs = sorted((r, s["name"]) for s in run["scenes"] if (r := ratio(s)) is not None)
+    if not rs:
+        return "No scene has both tegula's and a peer's time."
+    ahead = sum(r < 1 for r, _ in rs)
+    worst, name = rs[-1]
+    median = rs[len(rs) // 2][0] if len(rs) % 2 else (rs[len(rs) // 2 - 1][0] + rs[len(rs) // 2][0]) / 2
+    return (f"tegula is ahead of both peers on {ahead} of {len(rs)} scenes; its time over the "
+            f"faster peer's is at most {worst:.2f} ({name}), median {median:.2f}.")
+
+
 def full_table(run, host=None, date=None):
     out = [caption(run, host, date), "",
            "| scene | tris | tegula ms | llvmpipe ms | euc ms | tegula / faster peer | tegula Mtris/s "
@@ -104,6 +117,7 @@ def full_table(run, host=None, date=None):
         count = f"{tris:,}" if tris is not None else "—"
         out.append(f"| {s['name']} | {count} | {ms(t.get('tegula'))} | {ms(t.get('llvmpipe'))} | "
                    f"{ms(t.get('euc'))} | {f'{r:.2f}' if r else '—'} | {mt} | {mem} |")
+    out += ["", summary(run)]
     return "\n".join(out)
 
 
@@ -117,6 +131,7 @@ def readme_table(run, host=None, date=None):
         tris = f"{s['tris']:,}" if s.get("tris") is not None else "—"
         out.append(f"| {s['name']} | {tris} | {ms(t.get('tegula'))} | {ms(t.get('llvmpipe'))} | "
                    f"{ms(t.get('euc'))} | {f'{r:.2f}' if r else '—'} |")
+    out += ["", summary(run)]
     return "\n".join(out)
 
 
