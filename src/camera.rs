@@ -11,6 +11,24 @@ use crate::error::{invalid, Result};
 use crate::scene::Bounds;
 
 /// A perspective camera.
+///
+/// ```
+/// use tegula::glam::Vec3;
+/// use tegula::Camera;
+///
+/// // Placed by hand: 2 units in front of the origin, looking at it.
+/// let camera = Camera {
+///     eye: Vec3::new(0.0, 0.0, 2.0),
+///     target: Vec3::ZERO,
+///     up: Vec3::Y,
+///     fov_y_deg: 60.0,
+///     near: 0.1,
+///     far: 100.0,
+/// };
+/// camera.validate()?; // what Renderer::render checks first
+/// assert!(Camera { near: 0.0, ..camera }.validate().is_err());
+/// # Ok::<(), tegula::Error>(())
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
     /// Eye position, world space.

@@ -444,6 +444,23 @@ pub struct Texture {
 
 impl Texture {
     /// Wraps texels; fails if the size does not match or is zero or too large.
+    ///
+    /// ```
+    /// use tegula::glam::Vec3;
+    /// use tegula::{Material, SceneBuilder, Texture};
+    ///
+    /// // A 2x2 checker (sRGB texels, row 0 at the top) as a material's diffuse map.
+    /// let (w, k) = ([255, 255, 255, 255], [0, 0, 0, 255]);
+    /// let checker = Texture::new(2, 2, vec![w, k, k, w], "checker")?;
+    /// assert!(Texture::new(2, 2, vec![w], "short").is_err());
+    /// let mut b = SceneBuilder::new();
+    /// let tex = b.texture(checker);
+    /// b.material(Material {
+    ///     diffuse_map: Some(tex),
+    ///     ..Material::diffuse("checkered", Vec3::ONE)
+    /// });
+    /// # Ok::<(), tegula::Error>(())
+    /// ```
     pub fn new(width: u32, height: u32, texels: Vec<[u8; 4]>, name: &str) -> Result<Texture> {
         if width == 0 || height == 0 {
             return Err(invalid!("texture {name}: size {width}x{height} is empty"));
