@@ -38,7 +38,10 @@ for root, _, files in os.walk(src):
 def code_of(path):
     """The file's code without comments, strings and its trailing test module."""
     text = open(path, encoding="utf-8").read()
-    m = re.search(r"^#\[cfg\(test\)\]\s*\n\s*(pub(\(crate\))?\s+)?mod \w+", text, re.M)
+    # `#[cfg(test)]` or `#[cfg(all(test, ...))]`, comment lines, then the module.
+    m = re.search(
+        r"^#\[cfg\((all\()?test\b.*\]\s*\n(\s*//.*\n)*\s*(pub(\(crate\))?\s+)?mod \w+", text, re.M
+    )
     if m:
         text = text[: m.start()]
     text = re.sub(r"//[^\n]*", "", text)

@@ -68,7 +68,7 @@ impl Framebuffer {
 
 /// The error of every image read or write in a build without the `png` feature.
 #[cfg(not(feature = "png"))]
-pub(crate) fn without_png(path: &Path) -> Error {
+fn without_png(path: &Path) -> Error {
     Error::Image {
         path: path.to_path_buf(),
         message: "tegula was built without the `png` feature: it cannot read or write PNG or JPEG \
@@ -192,24 +192,23 @@ mod codec {
                 source: e,
             }
         })?;
-        let (w, h, px) = if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-            decode_png(&bytes, max_dim).map_err(|m| image_error(path, m))?
+        if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+            decode_png(&bytes, max_dim).map_err(|m| image_error(path, m))
         } else if bytes.starts_with(&[0xff, 0xd8, 0xff]) {
-            decode_jpeg(&bytes, max_dim).map_err(|m| image_error(path, m))?
+            decode_jpeg(&bytes, max_dim).map_err(|m| image_error(path, m))
         } else {
-            return Err(image_error(path, "not a PNG or JPEG file"));
-        };
-        Ok((w, h, px))
+            Err(image_error(path, "not a PNG or JPEG file"))
+        }
     }
+
+    /// `(width, height, RGBA8 pixels)`, or why not.
+    type Decoded = std::result::Result<(u32, u32, Vec<[u8; 4]>), String>;
 
     fn too_large(w: u32, h: u32, max_dim: u32) -> Option<String> {
         (w > max_dim || h > max_dim).then(|| format!("{w}x{h} exceeds {max_dim} pixels a side"))
     }
 
-    fn decode_png(
-        bytes: &[u8],
-        max_dim: u32,
-    ) -> std::result::Result<(u32, u32, Vec<[u8; 4]>), String> {
+    fn decode_png(bytes: &[u8], max_dim: u32) -> Decoded {
         use png::{BitDepth, ColorType};
         let limits = png::Limits { bytes: MAX_ALLOC };
         let mut dec = png::Decoder::new_with_limits(std::io::Cursor::new(bytes), limits);
@@ -245,17 +244,15 @@ mod codec {
         Ok((w, h, to_rgba(&samples, channels)))
     }
 
-    fn decode_jpeg(
-        bytes: &[u8],
-        max_dim: u32,
-    ) -> std::result::Result<(u32, u32, Vec<[u8; 4]>), String> {
+    fn decode_jpeg(bytes: &[u8], max_dim: u32) -> Decoded {
         use zune_core::bytestream::ZCursor;
         use zune_core::colorspace::ColorSpace;
         use zune_core::options::DecoderOptions;
+        // The size is checked below, as for a PNG, rather than by the decoder's own limits.
         let options = DecoderOptions::default()
             .set_strict_mode(false)
-            .set_max_width(max_dim as usize)
-            .set_max_height(max_dim as usize);
+            .set_max_width(usize::MAX)
+            .set_max_height(usize::MAX);
         let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
         dec.decode_headers().map_err(|e| e.to_string())?;
         let (w, h) = dec.dimensions().ok_or("no dimensions in the headers")?;
@@ -300,7 +297,7 @@ mod codec {
     }
 
     /// Writes 8-bit samples of `color` as a PNG: fast deflate and adaptive filtering per row.
-    pub(crate) fn encode(
+    pub(super) fn encode(
         path: &Path,
         width: u32,
         height: u32,
